@@ -1,0 +1,35 @@
+//! Records the engine version (git describe), the rustc version and the
+//! Cargo.lock digest, which every output file carries in `/parameters`.
+
+use std::process::Command;
+
+fn run(cmd: &str, args: &[&str]) -> Option<String> {
+    let out = Command::new(cmd).args(args).output().ok()?;
+    out.status
+        .success()
+        .then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
+}
+
+/// FNV-1a, 64 bit: enough to tell two lock files apart, with no dependency.
+fn fnv1a(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
+        (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
+    })
+}
+
+fn main() {
+    let describe = run("git", &["describe", "--always", "--dirty", "--tags"])
+        .unwrap_or_else(|| format!("v{}", std::env::var("CARGO_PKG_VERSION").unwrap()));
+    let rustc = std::env::var("RUSTC").unwrap_or_else(|_| "rustc".into());
+    let rustc_version = run(&rustc, &["-V"]).unwrap_or_else(|| "unknown".into());
+    let lock = std::fs::read("Cargo.lock").map(|b| format!("fnv1a64:{:016x}", fnv1a(&b)));
+    println!("cargo:rustc-env=GRANJET_GIT_DESCRIBE={describe}");
+    println!("cargo:rustc-env=GRANJET_RUSTC_VERSION={rustc_version}");
+    println!(
+        "cargo:rustc-env=GRANJET_CARGO_LOCK_HASH={}",
+        lock.unwrap_or_else(|_| "none".into())
+    );
+    println!("cargo:rerun-if-changed=Cargo.lock");
+    println!("cargo:rerun-if-changed=.git/HEAD");
+    println!("cargo:rerun-if-changed=.git/index");
+}

@@ -1,0 +1,26 @@
+//! Command-line interface: one file per subcommand.
+
+mod job;
+
+use clap::{Parser, Subcommand};
+
+/// granjet: checkpointed ensembles of 2D DEM simulations of granular jets hitting a target.
+#[derive(Debug, Parser)]
+#[command(name = "granjet", version = granjet::build_info::ENGINE_VERSION, about)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Run one job file and write its frames (HDF5, H5MD 1.1) to a directory.
+    Job(job::JobArgs),
+}
+
+/// Run the chosen subcommand.
+pub fn dispatch(cli: Cli) -> granjet::error::Result<()> {
+    match cli.command {
+        Command::Job(a) => job::run(a),
+    }
+}

@@ -1,0 +1,197 @@
+//! Grains in structure-of-arrays form.
+//!
+//! Every per-grain quantity is its own array, indexed by the grain's current
+//! position in the arrays. Arrays are re-ordered (sorted by cell for
+//! locality, compacted when grains leave); a grain keeps its stable `id`
+//! through all of that, and everything that must follow a grain — the
+//! integrator's previous derivatives included — lives in these arrays.
+
+use crate::math::{Real, V2};
+use serde::{Deserialize, Serialize};
+
+/// What a grain is, which decides how it moves and what it touches.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum Kind {
+    /// A free grain of the jet: feels contacts and body forces, rotates when frictional.
+    Jet,
+    /// A target grain: translates, does not rotate, feels tethers and bonds and
+    /// contacts with jet grains (not with other wall grains).
+    Wall,
+    /// An immovable grain (infinite mass), in contact with jet grains only.
+    Fixed,
+}
+
+/// The grains of a scene.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Grains {
+    /// Stable id (dense, `0..n_initial`), never reused.
+    pub id: Vec<u32>,
+    /// Kind of each grain.
+    pub kind: Vec<Kind>,
+    /// Species index (size class), as written to frames.
+    pub species: Vec<u8>,
+    /// Radius `R`.
+    pub radius: Vec<Real>,
+    /// Mass `m` (used by diagnostics; infinite for fixed grains is stored as `inv_mass = 0`).
+    pub mass: Vec<Real>,
+    /// `1/m`, zero for fixed grains.
+    pub inv_mass: Vec<Real>,
+    /// `1/I` with `I = m R²/2`, zero for grains that do not rotate.
+    pub inv_inertia: Vec<Real>,
+    /// Centre position.
+    pub pos: Vec<V2>,
+    /// Velocity.
+    pub vel: Vec<V2>,
+    /// Acceleration of the current step, `a(n)`.
+    pub acc: Vec<V2>,
+    /// AB2 history: `v(n−1)`.
+    pub prev_vel: Vec<V2>,
+    /// AB2 history: `a(n−1)`.
+    pub prev_acc: Vec<V2>,
+    /// Rotation angle.
+    pub angle: Vec<Real>,
+    /// Angular velocity `ω` (z component).
+    pub omega: Vec<Real>,
+    /// Angular acceleration of the current step.
+    pub alpha: Vec<Real>,
+    /// AB2 history: `ω(n−1)`.
+    pub prev_omega: Vec<Real>,
+    /// AB2 history: `α(n−1)`.
+    pub prev_alpha: Vec<Real>,
+    /// Constant body force per grain (empty when the scene has none).
+    pub body_force: Vec<V2>,
+    /// Tangential history `ξ` of each grain's contact with the test plane (empty without a plane).
+    pub plane_xi: Vec<Real>,
+}
+
+/// The initial state of one grain, as given by a scene.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GrainInit {
+    /// Kind.
+    pub kind: Kind,
+    /// Species index.
+    pub species: u8,
+    /// Position.
+    pub pos: V2,
+    /// Velocity.
+    pub vel: V2,
+    /// Angular velocity.
+    pub omega: Real,
+    /// Diameter.
+    pub diameter: Real,
+    /// Mass.
+    pub mass: Real,
+    /// Constant body force.
+    pub body_force: V2,
+}
+
+impl Grains {
+    /// Number of grains present.
+    pub fn len(&self) -> usize {
+        self.id.len()
+    }
+
+    /// True when no grain is left.
+    pub fn is_empty(&self) -> bool {
+        self.id.is_empty()
+    }
+
+    /// Build the arrays from initial states; ids are `0..n` in the given order.
+    /// `body_forces` and `plane` decide whether the optional arrays exist.
+    pub fn from_inits(inits: &[GrainInit], plane: bool) -> Self {
+        let n = inits.len();
+        let any_body = inits.iter().any(|g| g.body_force != V2::ZERO);
+        let mut g = Grains::default();
+        for (k, s) in inits.iter().enumerate() {
+            let r = 0.5 * s.diameter;
+            let fixed = s.kind == Kind::Fixed;
+            g.id.push(k as u32);
+            g.kind.push(s.kind);
+            g.species.push(s.species);
+            g.radius.push(r);
+            g.mass.push(s.mass);
+            g.inv_mass.push(if fixed { 0.0 } else { 1.0 / s.mass });
+            g.inv_inertia.push(if s.kind == Kind::Jet {
+                2.0 / (s.mass * r * r)
+            } else {
+                0.0
+            });
+            g.pos.push(s.pos);
+            let (v, w) = if fixed {
+                (V2::ZERO, 0.0)
+            } else {
+                (s.vel, s.omega)
+            };
+            g.vel.push(v);
+            g.omega.push(if s.kind == Kind::Jet { w } else { 0.0 });
+            if any_body {
+                g.body_force
+                    .push(if fixed { V2::ZERO } else { s.body_force });
+            }
+        }
+        g.acc = vec![V2::ZERO; n];
+        g.prev_vel = g.vel.clone();
+        g.prev_acc = vec![V2::ZERO; n];
+        g.angle = vec![0.0; n];
+        g.alpha = vec![0.0; n];
+        g.prev_omega = g.omega.clone();
+        g.prev_alpha = vec![0.0; n];
+        if plane {
+            g.plane_xi = vec![0.0; n];
+        }
+        g
+    }
+
+    /// Re-order every array by `order` (new index `k` takes old index `order[k]`);
+    /// `order` may be shorter than the arrays, which drops the grains left out.
+    /// `scratch` is reused between calls to avoid allocation.
+    pub fn permute(&mut self, order: &[u32], scratch: &mut PermuteScratch) {
+        fn apply<T: Copy>(v: &mut Vec<T>, order: &[u32], tmp: &mut Vec<T>) {
+            if v.is_empty() {
+                return;
+            }
+            tmp.clear();
+            tmp.extend(order.iter().map(|&k| v[k as usize]));
+            std::mem::swap(v, tmp);
+        }
+        let s = scratch;
+        apply(&mut self.id, order, &mut s.u32s);
+        apply(&mut self.kind, order, &mut s.kinds);
+        apply(&mut self.species, order, &mut s.u8s);
+        for v in [
+            &mut self.radius,
+            &mut self.mass,
+            &mut self.inv_mass,
+            &mut self.inv_inertia,
+            &mut self.angle,
+            &mut self.omega,
+            &mut self.alpha,
+            &mut self.prev_omega,
+            &mut self.prev_alpha,
+            &mut self.plane_xi,
+        ] {
+            apply(v, order, &mut s.reals);
+        }
+        for v in [
+            &mut self.pos,
+            &mut self.vel,
+            &mut self.acc,
+            &mut self.prev_vel,
+            &mut self.prev_acc,
+            &mut self.body_force,
+        ] {
+            apply(v, order, &mut s.vecs);
+        }
+    }
+}
+
+/// Reusable buffers for [`Grains::permute`].
+#[derive(Clone, Debug, Default)]
+pub struct PermuteScratch {
+    u32s: Vec<u32>,
+    kinds: Vec<Kind>,
+    u8s: Vec<u8>,
+    reals: Vec<Real>,
+    vecs: Vec<V2>,
+}

@@ -1,0 +1,15 @@
+//! The DEM core: pure computation, no I/O.
+//!
+//! Grains ([`grains`]), the contact law ([`contact`]), neighbour search
+//! ([`neighbor`]), the target's springs ([`bonds`]), exits ([`exits`]), the
+//! time step ([`system`]), scene builders ([`jet`]) and materials ([`material`]).
+
+pub mod bonds;
+pub mod contact;
+pub mod exits;
+pub mod grains;
+pub mod jet;
+pub mod material;
+pub mod neighbor;
+pub mod rng;
+pub mod system;

@@ -1,0 +1,735 @@
+//! The simulated system and its time step.
+//!
+//! [`System`] is the whole dynamical state of a scene. [`System::run`]
+//! advances it by a number of steps; it picks the monomorphised loop for the
+//! scene's tangential law and integrator once, outside the loop, so a
+//! frictionless scene compiles without any history, torque or rotation work.
+
+use crate::dem::bonds::{bond_energy, bond_force, tether_energy, tether_force, Bond, Tether};
+use crate::dem::contact::{
+    self, stored_energy, Coulomb, LawCoefficients, NoFriction, Plane, Side, Tangential,
+};
+use crate::dem::exits::{ExitBox, ExitRecord};
+use crate::dem::grains::{Grains, PermuteScratch};
+use crate::dem::material::Material;
+use crate::dem::neighbor::NeighborList;
+use crate::dem::rng::Rng;
+use crate::math::{Real, V2};
+use serde::{Deserialize, Serialize};
+
+/// Time integration scheme.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum Scheme {
+    /// Second-order Adams–Bashforth (the source's), forward Euler on a fresh first step.
+    Ab2,
+    /// Velocity Verlet (as LAMMPS); velocity-dependent forces see the half-step velocity.
+    VelocityVerlet,
+}
+
+/// Largest overlap seen, as a fraction of the smaller diameter of the pair.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct OverlapRecord {
+    /// `δ / min(di, dj)`.
+    pub ratio: Real,
+    /// Stable ids of the pair (the second is `u32::MAX` for the test plane).
+    pub ids: [u32; 2],
+    /// Step at which it was seen.
+    pub step: u64,
+}
+
+/// Running health indicators, updated inside the step loop at no extra pass.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Monitor {
+    /// Largest overlap since the start.
+    pub max_overlap: OverlapRecord,
+    /// Largest overlap since the last [`Monitor::take_window`].
+    pub window_overlap: OverlapRecord,
+    /// First step at which a non-finite position or velocity appeared.
+    pub non_finite_step: Option<u64>,
+    /// Contacts (`δ > 0`) at the last force evaluation.
+    pub contacts: u64,
+}
+
+impl Monitor {
+    /// The window's largest overlap, and start a new window.
+    pub fn take_window(&mut self) -> OverlapRecord {
+        std::mem::take(&mut self.window_overlap)
+    }
+}
+
+/// The parts of the mechanical energy.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Energy {
+    /// `Σ ½ m v²`.
+    pub kinetic: Real,
+    /// `Σ ½ I ω²`.
+    pub rotational: Real,
+    /// `Σ ½ kn δ² + ½ kt ξ²` over contacts.
+    pub contacts: Real,
+    /// Tether springs.
+    pub tethers: Real,
+    /// Bond springs.
+    pub bonds: Real,
+    /// Potential of the constant body forces, `−Σ F·x`.
+    pub body: Real,
+}
+
+impl Energy {
+    /// The total mechanical energy.
+    pub fn total(&self) -> Real {
+        self.kinetic + self.rotational + self.contacts + self.tethers + self.bonds + self.body
+    }
+}
+
+/// The whole state of a simulation.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct System {
+    /// The grains.
+    pub grains: Grains,
+    /// The contact material.
+    pub material: Material,
+    /// Time step.
+    pub dt: Real,
+    /// Simulated time at step 0.
+    pub t0: Real,
+    /// Steps taken.
+    pub step: u64,
+    /// Integrator.
+    pub scheme: Scheme,
+    /// True until the first step of a fresh start (AB2: Euler; Verlet: initial forces).
+    pub fresh: bool,
+    /// Pair list and contact histories.
+    pub nlist: NeighborList,
+    /// Tethers (by stable id).
+    pub tethers: Vec<Tether>,
+    /// Bonds (by stable id).
+    pub bonds: Vec<Bond>,
+    /// Test plane.
+    pub plane: Option<Plane>,
+    /// Exit box.
+    pub exit_box: Option<ExitBox>,
+    /// Record of every deleted grain, in order of deletion.
+    pub exits: Vec<ExitRecord>,
+    /// Kinetic plus rotational energy carried away by deleted grains.
+    pub energy_exited: Real,
+    /// Generator state (used only when building the scene so far).
+    pub rng: Rng,
+    /// Health indicators.
+    pub monitor: Monitor,
+    /// Indices of grains found outside the exit box, deleted at the next rebuild.
+    pending_exit: Vec<u32>,
+    #[serde(skip)]
+    work: Work,
+}
+
+/// Derived lookups and scratch buffers, rebuilt from the state when needed.
+#[derive(Clone, Debug, Default)]
+struct Work {
+    /// Array index of each stable id (`u32::MAX` once deleted).
+    index_of: Vec<u32>,
+    /// Tether and bond indices, resolved after every re-ordering.
+    tether_idx: Vec<u32>,
+    bond_idx: Vec<[u32; 2]>,
+    permute: PermuteScratch,
+    /// Valid for the current arrays.
+    resolved: bool,
+}
+
+/// Everything a scene gives to make a [`System`].
+#[derive(Clone, Debug)]
+pub struct SystemInit {
+    /// Grains.
+    pub grains: Grains,
+    /// Material.
+    pub material: Material,
+    /// Time step.
+    pub dt: Real,
+    /// Simulated time at step 0.
+    pub t0: Real,
+    /// Integrator.
+    pub scheme: Scheme,
+    /// Neighbour skin.
+    pub skin: Real,
+    /// Tethers.
+    pub tethers: Vec<Tether>,
+    /// Bonds.
+    pub bonds: Vec<Bond>,
+    /// Test plane.
+    pub plane: Option<Plane>,
+    /// Exit box.
+    pub exit_box: Option<ExitBox>,
+    /// Generator after scene construction.
+    pub rng: Rng,
+}
+
+/// Derived data is not state: two systems are equal whatever their scratch holds.
+impl PartialEq for Work {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
+}
+
+impl System {
+    /// A fresh system at step 0.
+    pub fn new(init: SystemInit) -> Self {
+        System {
+            grains: init.grains,
+            material: init.material,
+            dt: init.dt,
+            t0: init.t0,
+            step: 0,
+            scheme: init.scheme,
+            fresh: true,
+            nlist: NeighborList::new(init.skin),
+            tethers: init.tethers,
+            bonds: init.bonds,
+            plane: init.plane,
+            exit_box: init.exit_box,
+            exits: Vec::new(),
+            energy_exited: 0.0,
+            rng: init.rng,
+            monitor: Monitor::default(),
+            pending_exit: Vec::new(),
+            work: Work::default(),
+        }
+    }
+
+    /// Simulated time now.
+    pub fn time(&self) -> Real {
+        self.t0 + self.step as Real * self.dt
+    }
+
+    /// True when the scene uses the frictional law.
+    pub fn frictional(&self) -> bool {
+        self.material.is_frictional()
+    }
+
+    /// Advance by `n` steps.
+    pub fn run(&mut self, n: u64) {
+        match (self.frictional(), self.scheme) {
+            (false, Scheme::Ab2) => self.run_with::<NoFriction, false>(n),
+            (true, Scheme::Ab2) => self.run_with::<Coulomb, false>(n),
+            (false, Scheme::VelocityVerlet) => self.run_with::<NoFriction, true>(n),
+            (true, Scheme::VelocityVerlet) => self.run_with::<Coulomb, true>(n),
+        }
+    }
+
+    fn run_with<T: Tangential, const VERLET: bool>(&mut self, n: u64) {
+        for _ in 0..n {
+            if VERLET {
+                if self.fresh {
+                    self.refresh_list::<T>();
+                    self.forces::<T>(false);
+                    self.fresh = false;
+                }
+                self.verlet_kick_drift::<T>();
+                self.step += 1;
+                self.refresh_list::<T>();
+                self.forces::<T>(true);
+                self.verlet_kick::<T>();
+            } else {
+                self.refresh_list::<T>();
+                self.forces::<T>(true);
+                if self.fresh {
+                    let g = &mut self.grains;
+                    g.prev_vel.copy_from_slice(&g.vel);
+                    g.prev_acc.copy_from_slice(&g.acc);
+                    if T::ON {
+                        g.prev_omega.copy_from_slice(&g.omega);
+                        g.prev_alpha.copy_from_slice(&g.alpha);
+                    }
+                    self.fresh = false;
+                }
+                self.ab2_update::<T>();
+                self.step += 1;
+            }
+        }
+    }
+
+    /// Rebuild the pair list if the grains moved too far or some left; resolve indices.
+    fn refresh_list<T: Tangential>(&mut self) {
+        if self.nlist.stale() || !self.pending_exit.is_empty() {
+            self.rebuild::<T>();
+        } else if !self.work.resolved {
+            self.resolve();
+        }
+    }
+
+    fn rebuild<T: Tangential>(&mut self) {
+        let mut remove = std::mem::take(&mut self.pending_exit);
+        remove.sort_unstable();
+        remove.dedup();
+        let time = self.time();
+        for &k in &remove {
+            let k = k as usize;
+            let g = &self.grains;
+            self.exits.push(ExitRecord {
+                id: g.id[k],
+                time,
+                pos: g.pos[k],
+                vel: g.vel[k],
+            });
+            self.energy_exited += 0.5 * g.mass[k] * g.vel[k].norm2();
+            if g.inv_inertia[k] > 0.0 {
+                self.energy_exited += 0.5 * g.omega[k] * g.omega[k] / g.inv_inertia[k];
+            }
+        }
+        self.nlist
+            .rebuild(&mut self.grains, &remove, T::ON, &mut self.work.permute);
+        remove.clear();
+        self.pending_exit = remove;
+        self.resolve();
+    }
+
+    /// Recompute the id → index map and the tether and bond indices.
+    fn resolve(&mut self) {
+        let w = &mut self.work;
+        let g = &self.grains;
+        let n_ids = g.id.iter().map(|&i| i as usize + 1).max().unwrap_or(0);
+        let need = n_ids
+            .max(
+                self.tethers
+                    .iter()
+                    .map(|t| t.grain as usize + 1)
+                    .max()
+                    .unwrap_or(0),
+            )
+            .max(
+                self.bonds
+                    .iter()
+                    .map(|b| b.a.max(b.b) as usize + 1)
+                    .max()
+                    .unwrap_or(0),
+            );
+        w.index_of.clear();
+        w.index_of.resize(need, u32::MAX);
+        for (k, &id) in g.id.iter().enumerate() {
+            w.index_of[id as usize] = k as u32;
+        }
+        w.tether_idx.clear();
+        w.tether_idx
+            .extend(self.tethers.iter().map(|t| w.index_of[t.grain as usize]));
+        w.bond_idx.clear();
+        w.bond_idx.extend(
+            self.bonds
+                .iter()
+                .map(|b| [w.index_of[b.a as usize], w.index_of[b.b as usize]]),
+        );
+        w.resolved = true;
+    }
+
+    /// Array index of a stable id, if the grain is still present.
+    pub fn index_of(&mut self, id: u32) -> Option<usize> {
+        if !self.work.resolved {
+            self.resolve();
+        }
+        match self.work.index_of.get(id as usize) {
+            Some(&k) if k != u32::MAX => Some(k as usize),
+            _ => None,
+        }
+    }
+
+    /// Evaluate `a(n)` (and `α(n)`) from the current state. `advance` is false
+    /// on the set-up evaluation of velocity Verlet, which must not move histories.
+    fn forces<T: Tangential>(&mut self, advance: bool) {
+        let mut law = LawCoefficients::new(&self.material, self.dt);
+        if !advance {
+            law.dt = 0.0;
+        }
+        let g = &mut self.grains;
+        let n = g.len();
+        // Forces accumulate in `acc` and torques in `alpha`, scaled at the end.
+        if g.body_force.is_empty() {
+            g.acc.fill(V2::ZERO);
+        } else {
+            g.acc.copy_from_slice(&g.body_force);
+        }
+        if T::ON {
+            g.alpha.fill(0.0);
+        }
+        let mut worst_ratio = self.monitor.window_overlap.ratio;
+        let mut worst_pair: Option<[u32; 2]> = None;
+        let mut contacts = 0u64;
+        {
+            let pos = &g.pos;
+            let vel = &g.vel;
+            let rad = &g.radius;
+            let om = &g.omega;
+            let acc = &mut g.acc;
+            let tq = &mut g.alpha;
+            let xis = &mut self.nlist.xi;
+            for (p, pr) in self.nlist.pairs.iter().enumerate() {
+                let (i, j) = (pr[0] as usize, pr[1] as usize);
+                let d = pos[i] - pos[j];
+                let r2 = d.norm2();
+                let rs = rad[i] + rad[j];
+                if r2 >= rs * rs {
+                    if T::ON {
+                        xis[p] = 0.0;
+                    }
+                    continue;
+                }
+                let r = r2.sqrt();
+                let nrm = (1.0 / r) * d;
+                let mut dummy = 0.0;
+                let xi = if T::ON { &mut xis[p] } else { &mut dummy };
+                let spin = if T::ON {
+                    rad[i] * om[i] + rad[j] * om[j]
+                } else {
+                    0.0
+                };
+                let c = contact::law::<T>(&law, rs - r, nrm, vel[i] - vel[j], spin, xi);
+                acc[i] += c.force;
+                acc[j] -= c.force;
+                if T::ON {
+                    tq[i] -= rad[i] * c.ft;
+                    tq[j] -= rad[j] * c.ft;
+                }
+                contacts += 1;
+                let ratio = c.delta / (2.0 * rad[i].min(rad[j]));
+                if ratio > worst_ratio {
+                    worst_ratio = ratio;
+                    worst_pair = Some(*pr);
+                }
+            }
+        }
+        if let Some(plane) = self.plane {
+            for k in 0..n {
+                if g.inv_mass[k] == 0.0 {
+                    continue;
+                }
+                let side = Side {
+                    pos: g.pos[k],
+                    vel: g.vel[k],
+                    omega: g.omega[k],
+                    radius: g.radius[k],
+                };
+                let xi = &mut g.plane_xi[k];
+                match plane.contact::<T>(&law, &side, xi) {
+                    Some(c) => {
+                        g.acc[k] += c.force;
+                        if T::ON {
+                            g.alpha[k] -= g.radius[k] * c.ft;
+                        }
+                        contacts += 1;
+                        let ratio = c.delta / (2.0 * g.radius[k]);
+                        if ratio > worst_ratio {
+                            worst_ratio = ratio;
+                            worst_pair = Some([k as u32, u32::MAX]);
+                        }
+                    }
+                    None => *xi = 0.0,
+                }
+            }
+        }
+        for (t, &k) in self.tethers.iter().zip(&self.work.tether_idx) {
+            if k != u32::MAX {
+                let k = k as usize;
+                g.acc[k] += tether_force(t, g.pos[k], g.vel[k]);
+            }
+        }
+        for (b, &[ka, kb]) in self.bonds.iter().zip(&self.work.bond_idx) {
+            if ka != u32::MAX && kb != u32::MAX {
+                let (ka, kb) = (ka as usize, kb as usize);
+                let f = bond_force(b, g.pos[ka], g.pos[kb], g.vel[ka], g.vel[kb]);
+                g.acc[ka] += f;
+                g.acc[kb] -= f;
+            }
+        }
+        for k in 0..n {
+            g.acc[k] = g.inv_mass[k] * g.acc[k];
+        }
+        if T::ON {
+            for k in 0..n {
+                g.alpha[k] *= g.inv_inertia[k];
+            }
+        }
+        if let Some([a, b]) = worst_pair {
+            let id = |k: u32| if k == u32::MAX { k } else { g.id[k as usize] };
+            let rec = OverlapRecord {
+                ratio: worst_ratio,
+                ids: [id(a), id(b)],
+                step: self.step,
+            };
+            self.monitor.window_overlap = rec;
+            if rec.ratio > self.monitor.max_overlap.ratio {
+                self.monitor.max_overlap = rec;
+            }
+        }
+        self.monitor.contacts = contacts;
+    }
+
+    /// Track the displacement bound, exits and non-finite values after a position update.
+    #[inline(always)]
+    fn after_move(&mut self, max_dx2: Real, bad: bool) {
+        self.nlist.drift += max_dx2.sqrt();
+        if bad && self.monitor.non_finite_step.is_none() {
+            self.monitor.non_finite_step = Some(self.step);
+        }
+    }
+
+    fn ab2_update<T: Tangential>(&mut self) {
+        let h = 0.5 * self.dt;
+        let g = &mut self.grains;
+        let n = g.len();
+        let bx = self.exit_box;
+        let mut max_dx2: Real = 0.0;
+        let mut bad = false;
+        for k in 0..n {
+            let v = g.vel[k];
+            let a = g.acc[k];
+            let dx = h * (3.0 * v - g.prev_vel[k]);
+            let p = g.pos[k] + dx;
+            let nv = v + h * (3.0 * a - g.prev_acc[k]);
+            g.pos[k] = p;
+            g.vel[k] = nv;
+            g.prev_vel[k] = v;
+            g.prev_acc[k] = a;
+            let dx2 = dx.norm2();
+            bad |= !(dx2 + nv.norm2()).is_finite();
+            max_dx2 = max_dx2.max(dx2);
+            if let Some(b) = &bx {
+                if !b.contains(p) {
+                    self.pending_exit.push(k as u32);
+                }
+            }
+        }
+        if T::ON {
+            for k in 0..n {
+                let w = g.omega[k];
+                let al = g.alpha[k];
+                g.angle[k] += h * (3.0 * w - g.prev_omega[k]);
+                let nw = w + h * (3.0 * al - g.prev_alpha[k]);
+                g.omega[k] = nw;
+                g.prev_omega[k] = w;
+                g.prev_alpha[k] = al;
+                bad |= !nw.is_finite();
+            }
+        }
+        self.after_move(max_dx2, bad);
+    }
+
+    fn verlet_kick_drift<T: Tangential>(&mut self) {
+        let h = 0.5 * self.dt;
+        let dt = self.dt;
+        let g = &mut self.grains;
+        let n = g.len();
+        let bx = self.exit_box;
+        let mut max_dx2: Real = 0.0;
+        let mut bad = false;
+        for k in 0..n {
+            let v = g.vel[k] + h * g.acc[k];
+            let dx = dt * v;
+            let p = g.pos[k] + dx;
+            g.vel[k] = v;
+            g.pos[k] = p;
+            let dx2 = dx.norm2();
+            bad |= !(dx2 + v.norm2()).is_finite();
+            max_dx2 = max_dx2.max(dx2);
+            if let Some(b) = &bx {
+                if !b.contains(p) {
+                    self.pending_exit.push(k as u32);
+                }
+            }
+        }
+        if T::ON {
+            for k in 0..n {
+                let w = g.omega[k] + h * g.alpha[k];
+                g.omega[k] = w;
+                g.angle[k] += dt * w;
+            }
+        }
+        self.after_move(max_dx2, bad);
+    }
+
+    fn verlet_kick<T: Tangential>(&mut self) {
+        let h = 0.5 * self.dt;
+        let g = &mut self.grains;
+        for k in 0..g.len() {
+            g.vel[k] += h * g.acc[k];
+        }
+        if T::ON {
+            for k in 0..g.len() {
+                g.omega[k] += h * g.alpha[k];
+            }
+        }
+    }
+
+    /// The mechanical energy now (a diagnostic pass, not part of the step).
+    pub fn energy(&mut self) -> Energy {
+        if !self.work.resolved {
+            self.resolve();
+        }
+        let law = LawCoefficients::new(&self.material, self.dt);
+        let g = &self.grains;
+        let mut e = Energy::default();
+        for k in 0..g.len() {
+            if g.inv_mass[k] > 0.0 {
+                e.kinetic += 0.5 * g.mass[k] * g.vel[k].norm2();
+            }
+            if g.inv_inertia[k] > 0.0 {
+                e.rotational += 0.5 * g.omega[k] * g.omega[k] / g.inv_inertia[k];
+            }
+            if !g.body_force.is_empty() {
+                e.body -= g.body_force[k].dot(g.pos[k]);
+            }
+        }
+        let fric = self.frictional();
+        for (p, pr) in self.nlist.pairs.iter().enumerate() {
+            let (i, j) = (pr[0] as usize, pr[1] as usize);
+            let delta = g.radius[i] + g.radius[j] - (g.pos[i] - g.pos[j]).norm();
+            if delta > 0.0 {
+                let xi = if fric { self.nlist.xi[p] } else { 0.0 };
+                e.contacts += stored_energy(&law, delta, xi);
+            }
+        }
+        if let Some(plane) = self.plane {
+            for k in 0..g.len() {
+                let delta = g.radius[k] - (g.pos[k] - plane.point).dot(plane.normal);
+                if delta > 0.0 {
+                    let xi = if fric { g.plane_xi[k] } else { 0.0 };
+                    e.contacts += stored_energy(&law, delta, xi);
+                }
+            }
+        }
+        for (t, &k) in self.tethers.iter().zip(&self.work.tether_idx) {
+            if k != u32::MAX {
+                e.tethers += tether_energy(t, g.pos[k as usize]);
+            }
+        }
+        for (b, &[ka, kb]) in self.bonds.iter().zip(&self.work.bond_idx) {
+            if ka != u32::MAX && kb != u32::MAX {
+                e.bonds += bond_energy(b, g.pos[ka as usize], g.pos[kb as usize]);
+            }
+        }
+        e
+    }
+
+    /// Total linear momentum of the movable grains.
+    pub fn momentum(&self) -> V2 {
+        let g = &self.grains;
+        let mut p = V2::ZERO;
+        for k in 0..g.len() {
+            if g.inv_mass[k] > 0.0 {
+                p += g.mass[k] * g.vel[k];
+            }
+        }
+        p
+    }
+
+    /// Re-evaluate `a(n)` and `α(n)` at the current state without advancing
+    /// any history (a diagnostic for tests; it overwrites `acc` and `alpha`).
+    pub fn evaluate_forces(&mut self) {
+        if !self.work.resolved {
+            self.resolve();
+        }
+        if self.frictional() {
+            self.forces::<Coulomb>(false)
+        } else {
+            self.forces::<NoFriction>(false)
+        }
+    }
+
+    /// Total force `Σ m a` and torque about the origin `Σ (r × m a + I α)` of
+    /// the movable grains, from the last force evaluation.
+    pub fn force_and_torque_totals(&self) -> (V2, Real) {
+        let g = &self.grains;
+        let (mut f, mut tq) = (V2::ZERO, 0.0);
+        for k in 0..g.len() {
+            if g.inv_mass[k] > 0.0 {
+                let fk = g.mass[k] * g.acc[k];
+                f += fk;
+                tq += g.pos[k].cross(fk);
+            }
+            if g.inv_inertia[k] > 0.0 {
+                tq += g.alpha[k] / g.inv_inertia[k];
+            }
+        }
+        (f, tq)
+    }
+
+    /// `Σ −δ Ft` over touching pairs, computed contact by contact through
+    /// [`contact::pair`] with the histories as they stand: the rate at which
+    /// contacts change the total angular momentum.
+    pub fn contact_lever_torque(&self) -> Real {
+        let law = LawCoefficients::new(&self.material, 0.0);
+        let g = &self.grains;
+        let side = |k: usize| Side {
+            pos: g.pos[k],
+            vel: g.vel[k],
+            omega: g.omega[k],
+            radius: g.radius[k],
+        };
+        let mut lever = 0.0;
+        if !self.frictional() {
+            return 0.0;
+        }
+        for (p, pr) in self.nlist.pairs.iter().enumerate() {
+            let mut xi = self.nlist.xi[p];
+            if let Some(c) = contact::pair::<Coulomb>(
+                &law,
+                &side(pr[0] as usize),
+                &side(pr[1] as usize),
+                &mut xi,
+            ) {
+                lever -= c.delta * c.ft;
+            }
+        }
+        lever
+    }
+
+    /// Total angular momentum about the origin, `Σ (m r × v + I ω)`.
+    pub fn angular_momentum(&self) -> Real {
+        let g = &self.grains;
+        let mut l = 0.0;
+        for k in 0..g.len() {
+            if g.inv_mass[k] > 0.0 {
+                l += g.mass[k] * g.pos[k].cross(g.vel[k]);
+            }
+            if g.inv_inertia[k] > 0.0 {
+                l += g.omega[k] / g.inv_inertia[k];
+            }
+        }
+        l
+    }
+}
+
+impl System {
+    /// The `k` largest overlaps now, as `(δ / smaller diameter, id, id)`,
+    /// largest first (the second id is `u32::MAX` for the plane). Builds the
+    /// pair list if it was never built, exactly as the first step would.
+    pub fn worst_initial_overlaps(&mut self, k: usize) -> Vec<(Real, u32, u32)> {
+        if self.nlist.builds == 0 {
+            if self.frictional() {
+                self.rebuild::<Coulomb>();
+            } else {
+                self.rebuild::<NoFriction>();
+            }
+        }
+        let g = &self.grains;
+        let mut all: Vec<(Real, u32, u32)> = Vec::new();
+        for pr in &self.nlist.pairs {
+            let (i, j) = (pr[0] as usize, pr[1] as usize);
+            let delta = g.radius[i] + g.radius[j] - (g.pos[i] - g.pos[j]).norm();
+            if delta > 0.0 {
+                all.push((
+                    delta / (2.0 * g.radius[i].min(g.radius[j])),
+                    g.id[i],
+                    g.id[j],
+                ));
+            }
+        }
+        if let Some(p) = self.plane {
+            for i in 0..g.len() {
+                let delta = g.radius[i] - (g.pos[i] - p.point).dot(p.normal);
+                if delta > 0.0 {
+                    all.push((delta / (2.0 * g.radius[i]), g.id[i], u32::MAX));
+                }
+            }
+        }
+        all.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
+        all.truncate(k);
+        all
+    }
+}

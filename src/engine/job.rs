@@ -1,0 +1,411 @@
+//! One job from start to finish: build the scene, step it with health
+//! checks, stream frames to HDF5 through the writer thread, report.
+
+use crate::dem::system::{OverlapRecord, System};
+use crate::error::{Error, Result};
+use crate::math::Real;
+use crate::scene::build::Scene;
+use crate::scene::job::{JobSpec, PrecisionSpec, SceneSpec};
+use crate::store::h5md::{FileMeta, Frame, FrameSink, GroupFrame, GroupLayout, Precision, Table};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// How a job reports while it runs.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct RunOptions {
+    /// No progress bar and no summary lines.
+    pub quiet: bool,
+}
+
+/// What a finished job reports.
+#[derive(Clone, Debug)]
+pub struct JobSummary {
+    /// The frames file.
+    pub frames: PathBuf,
+    /// Steps taken.
+    pub steps: u64,
+    /// Frames written.
+    pub frames_written: usize,
+    /// Sum over steps of the grains present.
+    pub grain_steps: u64,
+    /// Wall time of the stepping and writing [s] (not part of any product).
+    pub wall_seconds: f64,
+    /// Largest overlap of the run.
+    pub max_overlap: OverlapRecord,
+    /// Grains deleted at the exits.
+    pub exits: usize,
+    /// Grains left at the end.
+    pub grains_left: usize,
+}
+
+/// Where frames fall: step 0 and the steps nearest to `t = 0, Δ, 2Δ, …`.
+pub fn frame_steps(t0: Real, dt: Real, interval: Real, steps: u64) -> Vec<u64> {
+    let mut out = vec![0u64];
+    let mut k = (t0 / interval).ceil().max(0.0) as u64;
+    loop {
+        let s = ((k as Real * interval - t0) / dt).round();
+        if s > steps as Real {
+            break;
+        }
+        let s = s as u64;
+        if s > *out.last().unwrap() {
+            out.push(s);
+        }
+        k += 1;
+    }
+    out
+}
+
+/// Describe the material both ways, as the job prints it.
+pub fn material_line(spec: &JobSpec) -> String {
+    let m = spec.material();
+    let (tc, e) = m.tc_e();
+    let given = if spec.material.tc.is_some() {
+        "given tc, e"
+    } else {
+        "given kn, eta_n"
+    };
+    format!(
+        "material ({given}): kn = {:.6} m u0^2/d^2, eta_n = {:.6} m u0/d  <=>  tc = {:.6} d/u0, e = {:.6} (two grains of mass m); kt = {:.4}, eta_t = {:.4}, mu_p = {}",
+        m.kn, m.eta_n, tc, e, m.kt, m.eta_t, m.mu_p
+    )
+}
+
+/// Run the job of `job_path`, writing `out/frames.h5`. Nothing is written if
+/// the job file is refused.
+pub fn run_job(job_path: &Path, out: &Path, opts: RunOptions) -> Result<JobSummary> {
+    let spec = JobSpec::load(job_path)?;
+    let scene = Scene::build(&spec, job_path)?;
+    run_scene(&spec, scene, out, opts)
+}
+
+/// Run a built scene.
+pub fn run_scene(
+    spec: &JobSpec,
+    mut scene: Scene,
+    out: &Path,
+    opts: RunOptions,
+) -> Result<JobSummary> {
+    let say = |s: String| {
+        if !opts.quiet {
+            eprintln!("{s}");
+        }
+    };
+    let sys = &mut scene.system;
+    say(material_line(spec));
+    say(format!(
+        "time step: dt = {:.6} d/u0 (dt/tc = {}), {} steps, t = {:.3} .. {}, integrator {:?}",
+        sys.dt, spec.integrator.dt_over_tc, scene.steps, sys.t0, spec.run.t_end, sys.scheme
+    ));
+    if let Some(j) = scene.jet {
+        say(format!(
+            "jet: {} grains kept of {} lattice sites; phi_ini = {:.4} (full lattice), phi0 = phi0_tilde * phi_ini = {:.4}; tail reaches the target at t = {:.1}",
+            scene.groups[0].ids.len(),
+            j.sites,
+            j.phi_ini,
+            phi0_tilde(spec) * j.phi_ini,
+            j.t_tail
+        ));
+        if spec.run.t_end > j.t_tail {
+            say(format!(
+                "warning: run.t_end = {} is after the jet's tail reaches the target (t = {:.1}); the flow is no longer fed",
+                spec.run.t_end, j.t_tail
+            ));
+        }
+    }
+
+    std::fs::create_dir_all(out).map_err(Error::io(out))?;
+    let frames_path = out.join("frames.h5");
+    let layouts = layouts(&scene);
+    let sink = FrameSink::spawn(frames_path.clone(), file_meta(spec, &scene), layouts)?;
+
+    let sys = &mut scene.system;
+    let steps = scene.steps;
+    let fsteps = frame_steps(sys.t0, sys.dt, spec.output.frame_interval, steps);
+    let check_every = ((spec.health.check_interval / sys.dt).round() as u64).max(1);
+    let dissipative = sys.material.eta_n > 0.0 || sys.material.mu_p > 0.0;
+    let e_ref = sys.energy().total() + sys.energy_exited;
+
+    let bar = if opts.quiet {
+        ProgressBar::hidden()
+    } else {
+        let b = ProgressBar::new(steps);
+        b.set_style(
+            ProgressStyle::with_template(
+                "{spinner} [{elapsed_precise}] {wide_bar} {msg} {per_sec} ETA {eta}",
+            )
+            .expect("valid template")
+            .progress_chars("=> "),
+        );
+        b
+    };
+    let started = Instant::now();
+    let mut grain_steps = 0u64;
+    let mut next_frame = 0usize;
+    let mut frames_written = 0usize;
+    let chunk_max = 1000u64.min(check_every);
+    loop {
+        if next_frame < fsteps.len() && fsteps[next_frame] == sys.step {
+            sink.send(frame(sys, &scene.groups, &scene.labels))?;
+            frames_written += 1;
+            next_frame += 1;
+        }
+        if sys.step >= steps {
+            break;
+        }
+        let mut target = (sys.step + chunk_max).min(steps);
+        if next_frame < fsteps.len() {
+            target = target.min(fsteps[next_frame]);
+        }
+        let next_check = (sys.step / check_every + 1) * check_every;
+        target = target.min(next_check);
+        let n = target - sys.step;
+        grain_steps += n * sys.grains.len() as u64;
+        sys.run(n);
+        health(spec, sys, dissipative && sys.step % check_every == 0, e_ref)?;
+        bar.set_position(sys.step);
+        bar.set_message(format!("t = {:.2}", sys.time()));
+    }
+    bar.finish_and_clear();
+    sink.send_table(exit_table(sys, &scene.labels))?;
+    sink.finish()?;
+    let wall = started.elapsed().as_secs_f64();
+    let summary = JobSummary {
+        frames: frames_path,
+        steps,
+        frames_written,
+        grain_steps,
+        wall_seconds: wall,
+        max_overlap: sys.monitor.max_overlap,
+        exits: sys.exits.len(),
+        grains_left: sys.grains.len(),
+    };
+    say(format!(
+        "done: {} steps in {:.2} s ({:.0} steps/s, {:.3e} grain-steps/s); {} frames; {} grains left the box, {} remain; largest overlap {:.3} % of the smaller diameter (grains {} and {}, step {})",
+        steps,
+        wall,
+        steps as f64 / wall,
+        grain_steps as f64 / wall,
+        frames_written,
+        summary.exits,
+        summary.grains_left,
+        100.0 * summary.max_overlap.ratio,
+        label(&scene.labels, summary.max_overlap.ids[0]),
+        label(&scene.labels, summary.max_overlap.ids[1]),
+        summary.max_overlap.step
+    ));
+    Ok(summary)
+}
+
+fn phi0_tilde(spec: &JobSpec) -> Real {
+    match &spec.scene {
+        SceneSpec::Jet(j) => j.phi0,
+        SceneSpec::Grains(_) => 1.0,
+    }
+}
+
+fn label(labels: &[i64], id: u32) -> String {
+    if id == u32::MAX {
+        "plane".into()
+    } else {
+        labels[id as usize].to_string()
+    }
+}
+
+/// The numerical-health checks after a chunk of steps; an error stops the
+/// job before anything of this state is written.
+fn health(spec: &JobSpec, sys: &mut System, check_energy: bool, e_ref: Real) -> Result<()> {
+    let hint = "lower integrator.dt_over_tc (0.02 is the source's) or stiffen the material";
+    if let Some(step) = sys.monitor.non_finite_step {
+        let g = &sys.grains;
+        let bad: Vec<u32> = (0..g.len())
+            .filter(|&k| !(g.pos[k].is_finite() && g.vel[k].is_finite() && g.omega[k].is_finite()))
+            .map(|k| g.id[k])
+            .take(10)
+            .collect();
+        return Err(Error::Health {
+            step,
+            time: sys.t0 + step as Real * sys.dt,
+            quantity: "a position or velocity".into(),
+            value: f64::NAN,
+            bound: f64::MAX,
+            grains: bad,
+            hint: hint.into(),
+        });
+    }
+    let w = sys.monitor.take_window();
+    if w.ratio > spec.health.max_overlap {
+        return Err(Error::Health {
+            step: w.step,
+            time: sys.t0 + w.step as Real * sys.dt,
+            quantity: "overlap / smaller diameter".into(),
+            value: w.ratio,
+            bound: spec.health.max_overlap,
+            grains: w.ids.into_iter().filter(|&i| i != u32::MAX).collect(),
+            hint: hint.into(),
+        });
+    }
+    if check_energy {
+        let e = sys.energy().total() + sys.energy_exited;
+        let bound = spec.health.energy_growth * e_ref.abs().max(Real::MIN_POSITIVE);
+        if e - e_ref > bound {
+            return Err(Error::Health {
+                step: sys.step,
+                time: sys.time(),
+                quantity: "growth of the mechanical energy (with what left at the exits)".into(),
+                value: e - e_ref,
+                bound,
+                grains: Vec::new(),
+                hint: hint.into(),
+            });
+        }
+    }
+    Ok(())
+}
+
+fn layouts(scene: &Scene) -> Vec<GroupLayout> {
+    let fric = scene.system.frictional();
+    scene
+        .groups
+        .iter()
+        .map(|g| GroupLayout {
+            name: g.name.to_string(),
+            slots: g.ids.len(),
+            species: g
+                .ids
+                .iter()
+                .map(|&id| scene.species[id as usize] as i32)
+                .collect(),
+            diameter: g
+                .ids
+                .iter()
+                .map(|&id| scene.diameter[id as usize])
+                .collect(),
+            mass: g.ids.iter().map(|&id| scene.mass[id as usize]).collect(),
+            extra: if fric && g.kind == crate::dem::grains::Kind::Jet {
+                vec!["angular_velocity".into()]
+            } else {
+                Vec::new()
+            },
+        })
+        .collect()
+}
+
+fn frame(sys: &System, groups: &[crate::scene::build::Group], labels: &[i64]) -> Frame {
+    let g = &sys.grains;
+    let n_ids = labels.len();
+    // (group, slot) of each stable id.
+    let mut where_: Vec<(u16, u32)> = vec![(u16::MAX, 0); n_ids];
+    let mut out: Vec<GroupFrame> = Vec::with_capacity(groups.len());
+    for (gi, grp) in groups.iter().enumerate() {
+        for (s, &id) in grp.ids.iter().enumerate() {
+            where_[id as usize] = (gi as u16, s as u32);
+        }
+        let slots = grp.ids.len();
+        let extra = if sys.frictional() && grp.kind == crate::dem::grains::Kind::Jet {
+            vec![vec![f64::NAN; slots]]
+        } else {
+            Vec::new()
+        };
+        out.push(GroupFrame {
+            id: vec![-1; slots],
+            position: vec![[f64::NAN; 2]; slots],
+            velocity: vec![[f64::NAN; 2]; slots],
+            extra,
+        });
+    }
+    for k in 0..g.len() {
+        let id = g.id[k] as usize;
+        let (gi, s) = where_[id];
+        let f = &mut out[gi as usize];
+        let s = s as usize;
+        f.id[s] = labels[id];
+        f.position[s] = [g.pos[k].x, g.pos[k].y];
+        f.velocity[s] = [g.vel[k].x, g.vel[k].y];
+        if let Some(w) = f.extra.first_mut() {
+            w[s] = g.omega[k];
+        }
+    }
+    Frame {
+        step: sys.step as i64,
+        time: sys.time(),
+        groups: out,
+    }
+}
+
+fn exit_table(sys: &System, labels: &[i64]) -> Table {
+    Table {
+        name: "exits".into(),
+        columns: ["id", "time", "x", "y", "vx", "vy", "ejecta_angle"]
+            .map(String::from)
+            .to_vec(),
+        rows: sys
+            .exits
+            .iter()
+            .map(|e| {
+                vec![
+                    labels[e.id as usize] as f64,
+                    e.time,
+                    e.pos.x,
+                    e.pos.y,
+                    e.vel.x,
+                    e.vel.y,
+                    e.ejecta_angle(),
+                ]
+            })
+            .collect(),
+    }
+}
+
+fn file_meta(spec: &JobSpec, scene: &Scene) -> FileMeta {
+    let m = spec.material();
+    let (tc, e) = m.tc_e();
+    let mut p = serde_json::json!({
+        "job": spec,
+        "seed": spec.seed,
+        "physics_version": crate::PHYSICS_VERSION,
+        "engine_version": crate::build_info::ENGINE_VERSION,
+        "rustc_version": crate::build_info::RUSTC_VERSION,
+        "cargo_lock_hash": crate::build_info::CARGO_LOCK_HASH,
+        "kn": m.kn,
+        "eta_n": m.eta_n,
+        "kt": m.kt,
+        "eta_t": m.eta_t,
+        "mu_p": m.mu_p,
+        "tc": tc,
+        "e": e,
+        "dt": scene.system.dt,
+        "t0": scene.system.t0,
+        "steps": scene.steps,
+    });
+    if let Some(j) = scene.jet {
+        p["lattice_sites"] = j.sites.into();
+        p["phi_ini"] = j.phi_ini.into();
+        p["t_tail"] = j.t_tail.into();
+    }
+    FileMeta {
+        author: "granjet".into(),
+        creator: "granjet".into(),
+        creator_version: crate::build_info::ENGINE_VERSION.into(),
+        parameters: p,
+        precision: match spec.output.precision {
+            PrecisionSpec::F32 => Precision::F32,
+            PrecisionSpec::F64 => Precision::F64,
+        },
+        deflate_level: spec.output.deflate,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn frames_at_start_and_multiples() {
+        // t0 = −0.5, dt = 0.002: steps of t = 0, 10, 20 are 250, 5250, 10250.
+        let f = frame_steps(-0.5, 0.002, 10.0, 10250);
+        assert_eq!(f, vec![0, 250, 5250, 10250]);
+        assert_eq!(frame_steps(0.0, 0.1, 1.0, 25), vec![0, 10, 20]);
+    }
+}

@@ -1,0 +1,3 @@
+//! Running jobs: the step loop with health checks, frames and progress.
+
+pub mod job;

@@ -1,0 +1,72 @@
+//! The library's one error type. Every variant names the file, job or
+//! quantity involved and, where it can, the fix.
+
+use std::path::PathBuf;
+
+/// Errors of granjet.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// A file could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file or directory.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// A job, campaign or grain-list file is malformed or out of range.
+    #[error("{path}{}: {message}", location.as_ref().map(|l| format!(":{l}")).unwrap_or_default())]
+    Input {
+        /// The file.
+        path: PathBuf,
+        /// `line` or `line:column`, when known.
+        location: Option<String>,
+        /// What is wrong and how to fix it, naming the field.
+        message: String,
+    },
+    /// The HDF5 frame writer failed.
+    #[error(transparent)]
+    Frames(#[from] crate::store::h5md::H5mdError),
+    /// The simulation left the bounds of numerical health; nothing after it was written.
+    #[error("numerical health: at step {step} (t = {time:.4}), {quantity} = {value:.6e} exceeds its bound {bound:.6e}; grains {grains:?}. {hint}")]
+    Health {
+        /// Step at which it was detected.
+        step: u64,
+        /// Simulated time.
+        time: f64,
+        /// What was measured.
+        quantity: String,
+        /// Its value.
+        value: f64,
+        /// Its bound.
+        bound: f64,
+        /// Stable ids of the grains involved (may be empty).
+        grains: Vec<u32>,
+        /// What to try.
+        hint: String,
+    },
+}
+
+impl Error {
+    /// An input error at a location.
+    pub fn input(
+        path: impl Into<PathBuf>,
+        location: Option<String>,
+        message: impl Into<String>,
+    ) -> Self {
+        Error::Input {
+            path: path.into(),
+            location,
+            message: message.into(),
+        }
+    }
+
+    /// Wrap an I/O error with its path.
+    pub fn io(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> Error {
+        let path = path.into();
+        move |source| Error::Io { path, source }
+    }
+}
+
+/// Result with [`Error`].
+pub type Result<T> = std::result::Result<T, Error>;

@@ -1,0 +1,114 @@
+//! Scalar and vector types of the engine, kept in one place.
+//!
+//! The engine is two-dimensional: a vector has two components and an angle
+//! or angular velocity is a scalar (the `z` component).
+
+use serde::{Deserialize, Serialize};
+use std::ops::{Add, AddAssign, Mul, Neg, Sub, SubAssign};
+
+/// The floating-point type of the physics.
+pub type Real = f64;
+
+/// A 2D vector.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct V2 {
+    /// x component.
+    pub x: Real,
+    /// y component.
+    pub y: Real,
+}
+
+impl V2 {
+    /// The zero vector.
+    pub const ZERO: V2 = V2 { x: 0.0, y: 0.0 };
+
+    /// A vector from its components.
+    #[inline(always)]
+    pub const fn new(x: Real, y: Real) -> Self {
+        V2 { x, y }
+    }
+
+    /// Dot product.
+    #[inline(always)]
+    pub fn dot(self, o: V2) -> Real {
+        self.x * o.x + self.y * o.y
+    }
+
+    /// The z component of the cross product `self × o`.
+    #[inline(always)]
+    pub fn cross(self, o: V2) -> Real {
+        self.x * o.y - self.y * o.x
+    }
+
+    /// Squared length.
+    #[inline(always)]
+    pub fn norm2(self) -> Real {
+        self.dot(self)
+    }
+
+    /// Length.
+    #[inline(always)]
+    pub fn norm(self) -> Real {
+        self.norm2().sqrt()
+    }
+
+    /// `ẑ × self`: the vector turned by +90°.
+    #[inline(always)]
+    pub fn perp(self) -> V2 {
+        V2::new(-self.y, self.x)
+    }
+
+    /// True when both components are finite.
+    #[inline(always)]
+    pub fn is_finite(self) -> bool {
+        self.x.is_finite() && self.y.is_finite()
+    }
+}
+
+impl Add for V2 {
+    type Output = V2;
+    #[inline(always)]
+    fn add(self, o: V2) -> V2 {
+        V2::new(self.x + o.x, self.y + o.y)
+    }
+}
+
+impl Sub for V2 {
+    type Output = V2;
+    #[inline(always)]
+    fn sub(self, o: V2) -> V2 {
+        V2::new(self.x - o.x, self.y - o.y)
+    }
+}
+
+impl Neg for V2 {
+    type Output = V2;
+    #[inline(always)]
+    fn neg(self) -> V2 {
+        V2::new(-self.x, -self.y)
+    }
+}
+
+impl Mul<V2> for Real {
+    type Output = V2;
+    #[inline(always)]
+    fn mul(self, v: V2) -> V2 {
+        V2::new(self * v.x, self * v.y)
+    }
+}
+
+impl AddAssign for V2 {
+    #[inline(always)]
+    fn add_assign(&mut self, o: V2) {
+        self.x += o.x;
+        self.y += o.y;
+    }
+}
+
+impl SubAssign for V2 {
+    #[inline(always)]
+    fn sub_assign(&mut self, o: V2) {
+        self.x -= o.x;
+        self.y -= o.y;
+    }
+}

@@ -1,0 +1,555 @@
+//! A job file (TOML): one simulation, fully specified.
+//!
+//! Every section but `[scene]` has defaults, which are the source study's
+//! choices (model.md). Unknown keys are refused.
+
+use crate::dem::jet::Dispersity;
+use crate::dem::material::Material;
+use crate::dem::system::Scheme;
+use crate::error::{Error, Result};
+use crate::math::Real;
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// Largest job file read (bytes).
+pub const MAX_JOB_FILE: u64 = 1 << 20;
+
+/// One job: a scene, its material and how to run and record it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct JobSpec {
+    /// A name for logs and file metadata.
+    #[serde(default)]
+    pub name: Option<String>,
+    /// Seed of the scene's random draws (lattice thinning, species).
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+    /// What is simulated.
+    pub scene: SceneSpec,
+    /// Contact material.
+    pub material: MaterialSpec,
+    /// Springs of the target.
+    #[serde(default)]
+    pub wall: WallSpec,
+    /// Time integration.
+    #[serde(default)]
+    pub integrator: IntegratorSpec,
+    /// Duration.
+    #[serde(default)]
+    pub run: RunSpec,
+    /// Frames.
+    #[serde(default)]
+    pub output: OutputSpec,
+    /// Numerical-health bounds.
+    #[serde(default)]
+    pub health: HealthSpec,
+}
+
+fn default_seed() -> u64 {
+    1
+}
+
+/// The scene: the model's jet, or an explicit grain list.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "lowercase", deny_unknown_fields)]
+pub enum SceneSpec {
+    /// The granular jet of model.md.
+    Jet(JetSpec),
+    /// Grains from a grain-list file (JSON Lines, see README).
+    Grains(GrainListSpec),
+}
+
+/// The granular jet on the tethered target.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct JetSpec {
+    /// `φ̃0 = φ0/φ_ini`, the fraction of lattice sites kept, in (0, 1].
+    pub phi0: Real,
+    /// Bi- or mono-disperse grains.
+    #[serde(default = "default_dispersity")]
+    pub dispersity: Dispersity,
+    /// Number of jet grains `N` kept.
+    #[serde(default = "default_grains")]
+    pub grains: usize,
+    /// Jet half-width `R_jet` [d].
+    #[serde(default = "default_r_jet")]
+    pub r_jet: Real,
+    /// Target half-width `R_tar` [d]; default `2.2 R_jet`.
+    #[serde(default)]
+    pub r_tar: Option<Real>,
+    /// Lattice spacing [d].
+    #[serde(default = "default_spacing")]
+    pub spacing: Real,
+    /// Exit box; default `x < −20`, `|y| > 80`, `x >` back row `+ 5`.
+    #[serde(default)]
+    pub exit_box: Option<ExitBoxSpec>,
+    /// Test-only switches of the target.
+    #[serde(default)]
+    pub test: JetTestSpec,
+}
+
+fn default_dispersity() -> Dispersity {
+    Dispersity::Bi
+}
+fn default_grains() -> usize {
+    8000
+}
+fn default_r_jet() -> Real {
+    15.0
+}
+fn default_spacing() -> Real {
+    1.1
+}
+
+/// Test-only switches of the jet scene's target.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct JetTestSpec {
+    /// Tethers on.
+    #[serde(default = "yes")]
+    pub tethers: bool,
+    /// Bonds on.
+    #[serde(default = "yes")]
+    pub bonds: bool,
+}
+
+impl Default for JetTestSpec {
+    fn default() -> Self {
+        JetTestSpec {
+            tethers: true,
+            bonds: true,
+        }
+    }
+}
+
+fn yes() -> bool {
+    true
+}
+
+/// An exit box.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ExitBoxSpec {
+    /// Grains with `x` below are deleted.
+    pub x_min: Real,
+    /// Grains with `x` above are deleted.
+    pub x_max: Real,
+    /// Grains with `|y|` above are deleted.
+    pub y_abs_max: Real,
+}
+
+/// A grain-list scene.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct GrainListSpec {
+    /// The grain-list file, relative to the job file.
+    pub file: PathBuf,
+}
+
+/// A material as `(kn, eta_n)` or as `(tc, e)`, plus friction.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct MaterialSpec {
+    /// Normal stiffness `kn` [m u0²/d²] (with `eta_n`).
+    #[serde(default)]
+    pub kn: Option<Real>,
+    /// Normal dashpot `ηn` [m u0/d] (with `kn`).
+    #[serde(default)]
+    pub eta_n: Option<Real>,
+    /// Binary-collision time `tc` [d/u0] of two unit-mass grains (with `e`).
+    #[serde(default)]
+    pub tc: Option<Real>,
+    /// Normal restitution `e` (with `tc`).
+    #[serde(default)]
+    pub e: Option<Real>,
+    /// Grain friction `μp`; 0 is frictionless.
+    #[serde(default)]
+    pub mu_p: Real,
+    /// `kt/kn`.
+    #[serde(default = "default_kt_ratio")]
+    pub kt_over_kn: Real,
+    /// `ηt/ηn`.
+    #[serde(default = "default_eta_t_ratio")]
+    pub eta_t_over_eta_n: Real,
+}
+
+fn default_kt_ratio() -> Real {
+    0.2
+}
+fn default_eta_t_ratio() -> Real {
+    0.5
+}
+
+/// The target's springs.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct WallSpec {
+    /// Tether and bond stiffness `kw` [m u0²/d²].
+    #[serde(default = "default_kw")]
+    pub kw: Real,
+    /// Tether and bond dashpot as a multiple of `ηn`.
+    #[serde(default = "default_eta_w")]
+    pub eta_w_over_eta_n: Real,
+}
+
+fn default_kw() -> Real {
+    10.0
+}
+fn default_eta_w() -> Real {
+    5.0
+}
+
+impl Default for WallSpec {
+    fn default() -> Self {
+        WallSpec {
+            kw: default_kw(),
+            eta_w_over_eta_n: default_eta_w(),
+        }
+    }
+}
+
+/// Time integration.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct IntegratorSpec {
+    /// `ab2` (the source's) or `velocity-verlet`.
+    #[serde(default = "default_scheme")]
+    pub scheme: Scheme,
+    /// `Δt/tc`.
+    #[serde(default = "default_dt_ratio")]
+    pub dt_over_tc: Real,
+    /// Neighbour-list skin [d]. Below the lattice gap (0.1 d) the free jet has no listed pairs.
+    #[serde(default = "default_skin")]
+    pub skin: Real,
+}
+
+fn default_scheme() -> Scheme {
+    Scheme::Ab2
+}
+fn default_dt_ratio() -> Real {
+    0.02
+}
+fn default_skin() -> Real {
+    0.08
+}
+
+impl Default for IntegratorSpec {
+    fn default() -> Self {
+        IntegratorSpec {
+            scheme: default_scheme(),
+            dt_over_tc: default_dt_ratio(),
+            skin: default_skin(),
+        }
+    }
+}
+
+/// Duration.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RunSpec {
+    /// End time [d/u0] (for the jet: after the impact, `t = 0`).
+    #[serde(default = "default_t_end")]
+    pub t_end: Real,
+}
+
+fn default_t_end() -> Real {
+    300.0
+}
+
+impl Default for RunSpec {
+    fn default() -> Self {
+        RunSpec {
+            t_end: default_t_end(),
+        }
+    }
+}
+
+/// Storage precision of frames.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum PrecisionSpec {
+    /// 32-bit floats.
+    F32,
+    /// 64-bit floats.
+    F64,
+}
+
+/// Frames.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct OutputSpec {
+    /// Time between frames [d/u0]; frames at `t = 0, Δ, 2Δ, …` and at the start.
+    #[serde(default = "default_frame_interval")]
+    pub frame_interval: Real,
+    /// Precision of positions and velocities.
+    #[serde(default = "default_precision")]
+    pub precision: PrecisionSpec,
+    /// Deflate level 1–4.
+    #[serde(default = "default_deflate")]
+    pub deflate: u8,
+}
+
+fn default_frame_interval() -> Real {
+    10.0
+}
+fn default_precision() -> PrecisionSpec {
+    PrecisionSpec::F32
+}
+fn default_deflate() -> u8 {
+    2
+}
+
+impl Default for OutputSpec {
+    fn default() -> Self {
+        OutputSpec {
+            frame_interval: default_frame_interval(),
+            precision: default_precision(),
+            deflate: default_deflate(),
+        }
+    }
+}
+
+/// Bounds of numerical health.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct HealthSpec {
+    /// Largest overlap allowed, as a fraction of the smaller diameter of the pair.
+    #[serde(default = "default_max_overlap")]
+    pub max_overlap: Real,
+    /// Largest relative growth of the total mechanical energy (plus what exits
+    /// carried away) over its initial value, in a dissipative scene.
+    #[serde(default = "default_energy_growth")]
+    pub energy_growth: Real,
+    /// Time between energy checks [d/u0].
+    #[serde(default = "default_check_interval")]
+    pub check_interval: Real,
+}
+
+fn default_max_overlap() -> Real {
+    0.2
+}
+fn default_energy_growth() -> Real {
+    0.01
+}
+fn default_check_interval() -> Real {
+    1.0
+}
+
+impl Default for HealthSpec {
+    fn default() -> Self {
+        HealthSpec {
+            max_overlap: default_max_overlap(),
+            energy_growth: default_energy_growth(),
+            check_interval: default_check_interval(),
+        }
+    }
+}
+
+impl MaterialSpec {
+    /// Resolve to a [`Material`]: exactly one of the pairs `(kn, eta_n)` and `(tc, e)`.
+    pub fn resolve(&self) -> std::result::Result<Material, String> {
+        let pos = |name: &str, v: Real| -> std::result::Result<(), String> {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(format!(
+                    "field `material.{name}` = {v} must be a finite number > 0"
+                ))
+            }
+        };
+        let mut m = match (self.kn, self.eta_n, self.tc, self.e) {
+            (Some(kn), Some(eta), None, None) => {
+                pos("kn", kn)?;
+                if !(eta.is_finite() && eta >= 0.0) {
+                    return Err(format!("field `material.eta_n` = {eta} must be finite and >= 0"));
+                }
+                Material::from_kn_eta(kn, eta, self.mu_p)
+            }
+            (None, None, Some(tc), Some(e)) => {
+                pos("tc", tc)?;
+                if !(e > 0.0 && e <= 1.0) {
+                    return Err(format!(
+                        "field `material.e` = {e} is outside (0, 1]: restitution is a fraction of the normal speed kept"
+                    ));
+                }
+                Material::from_tc_e(tc, e, self.mu_p)
+            }
+            _ => {
+                return Err("give the material either as `kn` and `eta_n`, or as `tc` and `e` (exactly one pair)".into())
+            }
+        };
+        if !(self.mu_p.is_finite() && self.mu_p >= 0.0) {
+            return Err(format!(
+                "field `material.mu_p` = {} must be finite and >= 0",
+                self.mu_p
+            ));
+        }
+        pos("kt_over_kn", self.kt_over_kn)?;
+        if !(self.eta_t_over_eta_n.is_finite() && self.eta_t_over_eta_n >= 0.0) {
+            return Err("field `material.eta_t_over_eta_n` must be finite and >= 0".into());
+        }
+        m.kt = self.kt_over_kn * m.kn;
+        m.eta_t = self.eta_t_over_eta_n * m.eta_n;
+        let (tc, _) = m.tc_e();
+        if !tc.is_finite() {
+            return Err(format!(
+                "material kn = {}, eta_n = {} is overdamped (no binary collision time); lower eta_n",
+                m.kn, m.eta_n
+            ));
+        }
+        Ok(m)
+    }
+}
+
+/// Largest `Δt/tc` accepted without `allow_unstable` (AB2 at a few per cent of tc is the source's practice).
+pub const MAX_DT_OVER_TC: Real = 0.1;
+
+impl JobSpec {
+    /// Read and validate a job file. Nothing is written.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = super::read_text(path, MAX_JOB_FILE)?;
+        let spec: JobSpec = super::parse_toml(path, &text)?;
+        spec.validate().map_err(|m| Error::input(path, None, m))?;
+        Ok(spec)
+    }
+
+    /// Cross-field checks that serde cannot express.
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        self.material.resolve()?;
+        let fin_pos = |name: &str, v: Real| -> std::result::Result<(), String> {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(format!("field `{name}` = {v} must be a finite number > 0"))
+            }
+        };
+        let i = &self.integrator;
+        fin_pos("integrator.dt_over_tc", i.dt_over_tc)?;
+        if i.dt_over_tc > MAX_DT_OVER_TC {
+            return Err(format!(
+                "field `integrator.dt_over_tc` = {} is above {MAX_DT_OVER_TC}: a contact then lasts fewer than {} steps and the integrator is inaccurate or unstable; use 0.02 (the source's value)",
+                i.dt_over_tc,
+                (1.0 / MAX_DT_OVER_TC) as u32
+            ));
+        }
+        if !(i.skin.is_finite() && i.skin >= 0.0) {
+            return Err(format!(
+                "field `integrator.skin` = {} must be finite and >= 0",
+                i.skin
+            ));
+        }
+        fin_pos("output.frame_interval", self.output.frame_interval)?;
+        if !(1..=4).contains(&self.output.deflate) {
+            return Err(format!(
+                "field `output.deflate` = {} must be 1 to 4",
+                self.output.deflate
+            ));
+        }
+        fin_pos("health.max_overlap", self.health.max_overlap)?;
+        fin_pos("health.energy_growth", self.health.energy_growth)?;
+        fin_pos("health.check_interval", self.health.check_interval)?;
+        fin_pos("wall.kw", self.wall.kw)?;
+        if !(self.wall.eta_w_over_eta_n.is_finite() && self.wall.eta_w_over_eta_n >= 0.0) {
+            return Err("field `wall.eta_w_over_eta_n` must be finite and >= 0".into());
+        }
+        if !self.run.t_end.is_finite() {
+            return Err("field `run.t_end` must be finite".into());
+        }
+        if let SceneSpec::Jet(j) = &self.scene {
+            if !(j.phi0 > 0.0 && j.phi0 <= 1.0) {
+                return Err(format!(
+                    "field `scene.jet.phi0` = {} is outside (0, 1]: it is the fraction of lattice sites kept (the source uses 0.3 to 0.9)",
+                    j.phi0
+                ));
+            }
+            if j.grains == 0 {
+                return Err("field `scene.jet.grains` must be at least 1".into());
+            }
+            fin_pos("scene.jet.r_jet", j.r_jet)?;
+            if j.r_jet < 1.0 {
+                return Err(format!(
+                    "field `scene.jet.r_jet` = {} must be at least 1 (one grain wide)",
+                    j.r_jet
+                ));
+            }
+            if j.spacing < 1.0 || !j.spacing.is_finite() {
+                return Err(format!(
+                    "field `scene.jet.spacing` = {} must be at least 1 d, or lattice grains would overlap",
+                    j.spacing
+                ));
+            }
+            if let Some(r) = j.r_tar {
+                fin_pos("scene.jet.r_tar", r)?;
+            }
+            if self.run.t_end <= 0.0 {
+                return Err(format!(
+                    "field `run.t_end` = {} must be after the impact (t = 0)",
+                    self.run.t_end
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// The resolved material (the spec is validated).
+    pub fn material(&self) -> Material {
+        self.material.resolve().expect("validated job")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(text: &str) -> Result<JobSpec> {
+        let p = Path::new("job.toml");
+        let s: JobSpec = crate::scene::parse_toml(p, text)?;
+        s.validate().map_err(|m| Error::input(p, None, m))?;
+        Ok(s)
+    }
+
+    #[test]
+    fn defaults_are_the_source() {
+        let s = parse("[scene.jet]\nphi0 = 0.9\n[material]\ntc = 0.1\ne = 0.75\n").unwrap();
+        assert_eq!(s.integrator.dt_over_tc, 0.02);
+        assert_eq!(s.run.t_end, 300.0);
+        let m = s.material();
+        assert!((m.kn - 497.6).abs() < 0.1 && (m.kt / m.kn - 0.2).abs() < 1e-12);
+    }
+
+    #[test]
+    fn unknown_key_names_line_and_field() {
+        let e = parse("[scene.jet]\nphi0 = 0.9\nphi = 1\n[material]\ntc = 0.1\ne = 0.75\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("job.toml:3:1"), "{e}");
+        assert!(e.contains("unknown field `phi`"), "{e}");
+    }
+
+    #[test]
+    fn wrong_type_names_field() {
+        let e = parse("[scene.jet]\nphi0 = \"high\"\n[material]\ntc = 0.1\ne = 0.75\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("job.toml:2:8") && e.contains("scene.jet.phi0"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn material_needs_one_pair() {
+        let e = parse("[scene.jet]\nphi0 = 0.9\n[material]\ntc = 0.1\nkn = 5\n").unwrap_err();
+        assert!(e.to_string().contains("exactly one pair"), "{e}");
+        let e = parse("[scene.jet]\nphi0 = 0.9\n[material]\ntc = 0.1\ne = 1.5\n").unwrap_err();
+        assert!(e.to_string().contains("outside (0, 1]"), "{e}");
+    }
+
+    #[test]
+    fn unstable_step_is_refused() {
+        let e = parse("[scene.jet]\nphi0 = 0.9\n[material]\ntc = 0.1\ne = 0.75\n[integrator]\ndt_over_tc = 0.3\n")
+            .unwrap_err();
+        assert!(e.to_string().contains("dt_over_tc"), "{e}");
+    }
+}
