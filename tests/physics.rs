@@ -13,10 +13,18 @@ struct Collision {
     restitution: f64,
 }
 
-/// Two grains on the x axis approaching at relative speed 1; contact starts a
+/// Two grains (diameters `da`, `db`; masses 1, `mb`) on the x axis approaching at relative speed 1; contact starts a
 /// fraction `phase` of a step after step 5. `kind_b` is `jet` or `wall`.
-fn collide(db: f64, mb: f64, kind_b: &str, dt_over_tc: f64, phase: f64, scheme: &str) -> Collision {
-    let (da, ma) = (1.0, 1.0);
+fn collide(
+    da: f64,
+    db: f64,
+    mb: f64,
+    kind_b: &str,
+    dt_over_tc: f64,
+    phase: f64,
+    scheme: &str,
+) -> Collision {
+    let ma = 1.0;
     let rs = 0.5 * (da + db);
     // kn = 498, eta_n = 2.88: tc = 0.1 for two unit masses; dt from dt/tc.
     let (tc0, _) = tc_e_from_kn_eta(498.0, 2.88, 0.5);
@@ -73,7 +81,14 @@ fn collide(db: f64, mb: f64, kind_b: &str, dt_over_tc: f64, phase: f64, scheme: 
 /// the scan repeats for 8 time steps with `tc/Δt` lowered by `j/8`
 /// (`Δt` at most 2.5 % larger than nominal at `h = 0.02`). Returns the worst
 /// `|Δe/e|`, the worst `|Δtc/tc|` and the worst `|Δe/e| / (ηn Δt/M)`.
-fn worst_errors(db: f64, mb: f64, kind: &str, h: f64, sweep_exit: bool) -> (f64, f64, f64) {
+fn worst_errors(
+    da: f64,
+    db: f64,
+    mb: f64,
+    kind: &str,
+    h: f64,
+    sweep_exit: bool,
+) -> (f64, f64, f64) {
     let m_red = mb / (1.0 + mb);
     let (tc, e) = tc_e_from_kn_eta(498.0, 2.88, m_red);
     let (tc2, _) = tc_e_from_kn_eta(498.0, 2.88, 0.5);
@@ -84,7 +99,7 @@ fn worst_errors(db: f64, mb: f64, kind: &str, h: f64, sweep_exit: bool) -> (f64,
         let hj = tc / steps / tc2;
         let bound = 2.88 * hj * tc2 / m_red;
         for k in 0..16 {
-            let c = collide(db, mb, kind, hj, (k as f64 + 0.5) / 16.0, "ab2");
+            let c = collide(da, db, mb, kind, hj, (k as f64 + 0.5) / 16.0, "ab2");
             let err = (c.restitution - e).abs() / e;
             we = we.max(err);
             wb = wb.max(err / bound);
@@ -106,15 +121,19 @@ fn two_jump_bound(e: f64) -> f64 {
 fn binary_collisions_every_species_pair_ab2() {
     // model.md: over the phase of contact start at Δt = 0.02 tc, the worst
     // |Δe/e| ≤ ηn Δt / M (1.15 %); the duration is within 0.5 % of tc.
-    for (db, label) in [(1.0, "large-large"), (0.8, "large-small")] {
-        let (we, wt, wb) = worst_errors(db, 1.0, "jet", 0.02, false);
+    for (da, db, label) in [
+        (1.0, 1.0, "large-large"),
+        (1.0, 0.8, "large-small"),
+        (0.8, 0.8, "small-small"),
+    ] {
+        let (we, wt, wb) = worst_errors(da, db, 1.0, "jet", 0.02, false);
         assert!(
             wb <= 1.0,
             "{label}: worst |Δe/e| = {we:.5} is {wb:.3} of ηnΔt/M"
         );
         assert!(wt <= 0.005, "{label}: worst |Δtc/tc| = {wt:.5}");
         // Exit phase free as well: the two-jump bound.
-        let (we, wt, wb) = worst_errors(db, 1.0, "jet", 0.02, true);
+        let (we, wt, wb) = worst_errors(da, db, 1.0, "jet", 0.02, true);
         assert!(
             wb <= two_jump_bound(0.75),
             "{label}: worst |Δe/e| = {we:.5} is {wb:.3} of ηnΔt/M"
@@ -124,55 +143,13 @@ fn binary_collisions_every_species_pair_ab2() {
 }
 
 #[test]
-fn binary_collision_small_small_ab2() {
-    // Small-small: both grains 0.8 d; the first grain is 1 d in `collide`, so
-    // build this pair on its own.
-    let (tc, e) = tc_e_from_kn_eta(498.0, 2.88, 0.5);
-    let dt = 0.02 * tc;
-    let mut we: f64 = 0.0;
-    let mut wt: f64 = 0.0;
-    for k in 0..16 {
-        let phase = (k as f64 + 0.5) / 16.0;
-        let gap = (5.0 + phase) * dt;
-        let rs = 0.8;
-        let list = format!(
-            "{}{}",
-            grain(0, -0.5 * (rs + gap), 0.0, 0.5, 0.0, 0.8, 1.0, "jet"),
-            grain(1, 0.5 * (rs + gap), 0.0, -0.5, 0.0, 0.8, 1.0, "jet")
-        );
-        let (_c, mut scene) = grain_scene(&list, "[material]\nkn = 498.0\neta_n = 2.88\n");
-        let sys = &mut scene.system;
-        let mut prev = rs - (state(sys, 1).0 - state(sys, 0).0).norm();
-        let (mut t_in, mut t_out) = (0.0, 0.0);
-        loop {
-            let t = sys.time();
-            sys.run(1);
-            let d = rs - (state(sys, 1).0 - state(sys, 0).0).norm();
-            if prev <= 0.0 && d > 0.0 {
-                t_in = t + dt * (-prev) / (d - prev);
-            }
-            if t_in > 0.0 && prev > 0.0 && d <= 0.0 {
-                t_out = t + dt * prev / (prev - d);
-                break;
-            }
-            prev = d;
-        }
-        let g = (state(sys, 0).1 - state(sys, 1).1).x;
-        we = we.max((-g - e).abs() / e);
-        wt = wt.max(((t_out - t_in) - tc).abs() / tc);
-    }
-    assert!(we <= 2.88 * dt / 0.5, "small-small worst |Δe/e| = {we}");
-    assert!(wt <= 0.005, "small-small worst |Δtc/tc| = {wt}");
-}
-
-#[test]
 fn binary_collision_converges_first_and_second_order() {
     // Worst-case restitution error halves with Δt (first order: the dashpot
     // force jumps at contact); the duration error quarters (second order, AB2).
     let steps = [0.04, 0.02, 0.01, 0.005];
     let errs: Vec<(f64, f64, f64)> = steps
         .iter()
-        .map(|&h| worst_errors(1.0, 1.0, "jet", h, true))
+        .map(|&h| worst_errors(1.0, 1.0, 1.0, "jet", h, true))
         .collect();
     for w in errs.windows(2) {
         let re = w[0].0 / w[1].0;
@@ -197,10 +174,10 @@ fn jet_grain_hits_a_free_wall_grain() {
         tc > 0.11,
         "the heavier partner lengthens the contact: tc = {tc}"
     );
-    let (we, wt, wb) = worst_errors(1.0, 2.0, "wall", 0.02, false);
+    let (we, wt, wb) = worst_errors(1.0, 1.0, 2.0, "wall", 0.02, false);
     assert!(wb <= 1.0, "worst |Δe/e| = {we} is {wb:.3} of ηnΔt/M");
     assert!(wt <= 0.005, "worst |Δtc/tc| = {wt}");
-    let (we, _, wb) = worst_errors(1.0, 2.0, "wall", 0.02, true);
+    let (we, _, wb) = worst_errors(1.0, 1.0, 2.0, "wall", 0.02, true);
     assert!(
         wb <= two_jump_bound(0.75),
         "worst |Δe/e| = {we} is {wb:.3} of ηnΔt/M"
