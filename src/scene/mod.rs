@@ -4,6 +4,7 @@
 pub mod build;
 pub mod grainlist;
 pub mod job;
+pub mod schema;
 
 use crate::error::{Error, Result};
 use std::path::Path;

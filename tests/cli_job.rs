@@ -1,0 +1,142 @@
+//! `granjet job` end to end on a small jet: the HDF5 file's H5MD structure
+//! and contents, and a refused job that writes nothing.
+
+use std::path::Path;
+use std::process::Command;
+
+fn granjet() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_granjet"))
+}
+
+const SMALL: &str = r#"
+name = "tiny"
+seed = 3
+[scene.jet]
+phi0 = 0.7
+grains = 300
+r_jet = 4.0
+# A tight box so that grains leave during the run.
+exit_box = { x_min = -5.0, x_max = 200.0, y_abs_max = 12.0 }
+[material]
+tc = 0.1
+e = 0.75
+[run]
+t_end = 30.0
+[output]
+frame_interval = 10.0
+"#;
+
+fn attr_str(a: &hdf5::Attribute) -> String {
+    if let Ok(s) = a.read_scalar::<hdf5::types::VarLenUnicode>() {
+        return s.as_str().to_string();
+    }
+    if let Ok(s) = a.read_scalar::<hdf5::types::FixedAscii<256>>() {
+        return s.as_str().to_string();
+    }
+    a.read_scalar::<hdf5::types::FixedUnicode<256>>()
+        .map(|s| s.as_str().to_string())
+        .unwrap_or_default()
+}
+
+#[test]
+fn job_writes_h5md_frames() {
+    let dir = tempfile::tempdir().unwrap();
+    let job = dir.path().join("tiny.toml");
+    std::fs::write(&job, SMALL).unwrap();
+    let out = dir.path().join("out");
+    let o = granjet().arg("job").arg(&job).arg("--out").arg(&out).arg("--quiet").output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+
+    let f = hdf5::File::open(out.join("frames.h5")).unwrap();
+    let v: Vec<i32> = f.group("h5md").unwrap().attr("version").unwrap().read_raw().unwrap();
+    assert_eq!(v, vec![1, 1]);
+    assert_eq!(attr_str(&f.group("h5md/creator").unwrap().attr("name").unwrap()), "granjet");
+    let bx = f.group("particles/jet/box").unwrap();
+    assert_eq!(bx.attr("dimension").unwrap().read_scalar::<i32>().unwrap(), 2);
+
+    // Frames at t = −0.5 (start), 0, 10, 20, 30.
+    let time: Vec<f64> = f.dataset("particles/jet/position/time").unwrap().read_raw().unwrap();
+    assert_eq!(time, vec![-0.5, 0.0, 10.0, 20.0, 30.0]);
+    let step: Vec<i64> = f.dataset("particles/jet/position/step").unwrap().read_raw().unwrap();
+    assert_eq!(step, vec![0, 250, 5250, 10250, 15250]);
+    let pos = f.dataset("particles/jet/position/value").unwrap();
+    assert_eq!(pos.shape(), vec![5, 300, 2]);
+    let p: Vec<f32> = pos.read_raw().unwrap();
+    let ids: Vec<i64> = f.dataset("particles/jet/id/value").unwrap().read_raw().unwrap();
+    let vel: Vec<f32> = f.dataset("particles/jet/velocity/value").unwrap().read_raw().unwrap();
+
+    // The first frame: every slot filled, slot = id, velocity exactly (−1, 0).
+    assert!((0..300).all(|s| ids[s] == s as i64));
+    assert!((0..300).all(|s| vel[2 * s] == -1.0 && vel[2 * s + 1] == 0.0));
+    // Grains left the box: their slots hold id −1 and NaN, all others finite and inside.
+    let last = 4 * 300;
+    let gone: Vec<usize> = (0..300).filter(|&s| ids[last + s] == -1).collect();
+    assert!(!gone.is_empty(), "the tight box deletes grains");
+    for s in 0..300 {
+        let (x, y) = (p[2 * (last + s)], p[2 * (last + s) + 1]);
+        if ids[last + s] == -1 {
+            assert!(x.is_nan() && y.is_nan());
+        } else {
+            assert!(x.is_finite() && y.abs() <= 12.0 && x >= -5.0);
+        }
+    }
+    // The jet has spread over the target: grains wider than the jet's half-width 4.
+    let spread = (0..300).filter(|&s| ids[last + s] >= 0 && p[2 * (last + s) + 1].abs() > 4.5).count();
+    assert!(spread > 20, "only {spread} grains beyond the jet's width");
+
+    // Species and sizes: half large (d = 1), half small (0.8).
+    let sp: Vec<i32> = f.dataset("particles/jet/species").unwrap().read_raw().unwrap();
+    assert_eq!(sp.iter().filter(|&&s| s == 0).count(), 150);
+    let d: Vec<f64> = f.dataset("particles/jet/diameter").unwrap().read_raw().unwrap();
+    assert!(sp.iter().zip(&d).all(|(&s, &d)| d == if s == 0 { 1.0 } else { 0.8 }));
+    // The wall group: 2·2.2·4 + 1 = 18.6 → 19 grains at x ≈ −0.5.
+    assert_eq!(f.dataset("particles/wall/position/value").unwrap().shape(), vec![5, 19, 2]);
+
+    // Exit records: one row per deleted grain, with its ejecta angle.
+    let exits = f.dataset("observables/exits").unwrap();
+    assert_eq!(exits.shape(), vec![gone.len(), 7]);
+    let rows: Vec<f64> = exits.read_raw().unwrap();
+    for r in rows.chunks(7) {
+        assert!((r[6] - r[5].atan2(r[4])).abs() < 1e-12);
+        assert!(r[3].abs() > 12.0 || r[2] < -5.0);
+    }
+
+    // Parameters: the resolved job, the seed and the versions.
+    let params = f.group("parameters").unwrap();
+    assert_eq!(params.attr("seed").unwrap().read_scalar::<i64>().unwrap(), 3);
+    assert_eq!(
+        params.attr("physics_version").unwrap().read_scalar::<i64>().unwrap(),
+        granjet::PHYSICS_VERSION as i64
+    );
+    assert!(attr_str(&params.attr("job").unwrap()).contains("\"phi0\":0.7"));
+    assert!(!attr_str(&params.attr("engine_version").unwrap()).is_empty());
+}
+
+#[test]
+fn refused_job_writes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let job = dir.path().join("bad.toml");
+    std::fs::write(&job, SMALL.replace("phi0 = 0.7", "phi0 = 1.7")).unwrap();
+    let out = dir.path().join("out");
+    let o = granjet().arg("job").arg(&job).arg("--out").arg(&out).output().unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("bad.toml") && err.contains("scene.jet.phi0"), "{err}");
+    assert!(!Path::new(&out).exists(), "nothing may be written for a refused job");
+}
+
+#[test]
+fn unhealthy_job_stops_with_a_clear_error() {
+    // A soft material at a large step: grains overlap beyond the bound.
+    let dir = tempfile::tempdir().unwrap();
+    let job = dir.path().join("soft.toml");
+    let text = SMALL
+        .replace("tc = 0.1\ne = 0.75", "kn = 2.0\neta_n = 0.01")
+        .replace("[run]", "[integrator]\ndt_over_tc = 0.02\n[run]");
+    std::fs::write(&job, text).unwrap();
+    let out = dir.path().join("out");
+    let o = granjet().arg("job").arg(&job).arg("--out").arg(&out).output().unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("numerical health") && err.contains("overlap"), "{err}");
+}
