@@ -5,6 +5,7 @@
 //! [`scene`] (job files and grain lists), [`store`] (HDF5 frames),
 //! [`engine`] (running a job), and the command line in `main.rs`/`cli`.
 
+pub mod campaign;
 pub mod dem;
 pub mod engine;
 pub mod error;

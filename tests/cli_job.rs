@@ -44,26 +44,61 @@ fn job_writes_h5md_frames() {
     let job = dir.path().join("tiny.toml");
     std::fs::write(&job, SMALL).unwrap();
     let out = dir.path().join("out");
-    let o = granjet().arg("job").arg(&job).arg("--out").arg(&out).arg("--quiet").output().unwrap();
+    let o = granjet()
+        .arg("job")
+        .arg(&job)
+        .arg("--out")
+        .arg(&out)
+        .arg("--quiet")
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 
     let f = hdf5::File::open(out.join("frames.h5")).unwrap();
-    let v: Vec<i32> = f.group("h5md").unwrap().attr("version").unwrap().read_raw().unwrap();
+    let v: Vec<i32> = f
+        .group("h5md")
+        .unwrap()
+        .attr("version")
+        .unwrap()
+        .read_raw()
+        .unwrap();
     assert_eq!(v, vec![1, 1]);
-    assert_eq!(attr_str(&f.group("h5md/creator").unwrap().attr("name").unwrap()), "granjet");
+    assert_eq!(
+        attr_str(&f.group("h5md/creator").unwrap().attr("name").unwrap()),
+        "granjet"
+    );
     let bx = f.group("particles/jet/box").unwrap();
-    assert_eq!(bx.attr("dimension").unwrap().read_scalar::<i32>().unwrap(), 2);
+    assert_eq!(
+        bx.attr("dimension").unwrap().read_scalar::<i32>().unwrap(),
+        2
+    );
 
     // Frames at t = −0.5 (start), 0, 10, 20, 30.
-    let time: Vec<f64> = f.dataset("particles/jet/position/time").unwrap().read_raw().unwrap();
+    let time: Vec<f64> = f
+        .dataset("particles/jet/position/time")
+        .unwrap()
+        .read_raw()
+        .unwrap();
     assert_eq!(time, vec![-0.5, 0.0, 10.0, 20.0, 30.0]);
-    let step: Vec<i64> = f.dataset("particles/jet/position/step").unwrap().read_raw().unwrap();
+    let step: Vec<i64> = f
+        .dataset("particles/jet/position/step")
+        .unwrap()
+        .read_raw()
+        .unwrap();
     assert_eq!(step, vec![0, 250, 5250, 10250, 15250]);
     let pos = f.dataset("particles/jet/position/value").unwrap();
     assert_eq!(pos.shape(), vec![5, 300, 2]);
     let p: Vec<f32> = pos.read_raw().unwrap();
-    let ids: Vec<i64> = f.dataset("particles/jet/id/value").unwrap().read_raw().unwrap();
-    let vel: Vec<f32> = f.dataset("particles/jet/velocity/value").unwrap().read_raw().unwrap();
+    let ids: Vec<i64> = f
+        .dataset("particles/jet/id/value")
+        .unwrap()
+        .read_raw()
+        .unwrap();
+    let vel: Vec<f32> = f
+        .dataset("particles/jet/velocity/value")
+        .unwrap()
+        .read_raw()
+        .unwrap();
 
     // The first frame: every slot filled, slot = id, velocity exactly (−1, 0).
     assert!((0..300).all(|s| ids[s] == s as i64));
@@ -81,16 +116,32 @@ fn job_writes_h5md_frames() {
         }
     }
     // The jet has spread over the target: grains wider than the jet's half-width 4.
-    let spread = (0..300).filter(|&s| ids[last + s] >= 0 && p[2 * (last + s) + 1].abs() > 4.5).count();
+    let spread = (0..300)
+        .filter(|&s| ids[last + s] >= 0 && p[2 * (last + s) + 1].abs() > 4.5)
+        .count();
     assert!(spread > 20, "only {spread} grains beyond the jet's width");
 
     // Species and sizes: half large (d = 1), half small (0.8).
-    let sp: Vec<i32> = f.dataset("particles/jet/species").unwrap().read_raw().unwrap();
+    let sp: Vec<i32> = f
+        .dataset("particles/jet/species")
+        .unwrap()
+        .read_raw()
+        .unwrap();
     assert_eq!(sp.iter().filter(|&&s| s == 0).count(), 150);
-    let d: Vec<f64> = f.dataset("particles/jet/diameter").unwrap().read_raw().unwrap();
-    assert!(sp.iter().zip(&d).all(|(&s, &d)| d == if s == 0 { 1.0 } else { 0.8 }));
+    let d: Vec<f64> = f
+        .dataset("particles/jet/diameter")
+        .unwrap()
+        .read_raw()
+        .unwrap();
+    assert!(sp
+        .iter()
+        .zip(&d)
+        .all(|(&s, &d)| d == if s == 0 { 1.0 } else { 0.8 }));
     // The wall group: 2·2.2·4 + 1 = 18.6 → 19 grains at x ≈ −0.5.
-    assert_eq!(f.dataset("particles/wall/position/value").unwrap().shape(), vec![5, 19, 2]);
+    assert_eq!(
+        f.dataset("particles/wall/position/value").unwrap().shape(),
+        vec![5, 19, 2]
+    );
 
     // Exit records: one row per deleted grain, with its ejecta angle.
     let exits = f.dataset("observables/exits").unwrap();
@@ -103,9 +154,16 @@ fn job_writes_h5md_frames() {
 
     // Parameters: the resolved job, the seed and the versions.
     let params = f.group("parameters").unwrap();
-    assert_eq!(params.attr("seed").unwrap().read_scalar::<i64>().unwrap(), 3);
     assert_eq!(
-        params.attr("physics_version").unwrap().read_scalar::<i64>().unwrap(),
+        params.attr("seed").unwrap().read_scalar::<i64>().unwrap(),
+        3
+    );
+    assert_eq!(
+        params
+            .attr("physics_version")
+            .unwrap()
+            .read_scalar::<i64>()
+            .unwrap(),
         granjet::PHYSICS_VERSION as i64
     );
     assert!(attr_str(&params.attr("job").unwrap()).contains("\"phi0\":0.7"));
@@ -118,11 +176,23 @@ fn refused_job_writes_nothing() {
     let job = dir.path().join("bad.toml");
     std::fs::write(&job, SMALL.replace("phi0 = 0.7", "phi0 = 1.7")).unwrap();
     let out = dir.path().join("out");
-    let o = granjet().arg("job").arg(&job).arg("--out").arg(&out).output().unwrap();
+    let o = granjet()
+        .arg("job")
+        .arg(&job)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
     assert!(!o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("bad.toml") && err.contains("scene.jet.phi0"), "{err}");
-    assert!(!Path::new(&out).exists(), "nothing may be written for a refused job");
+    assert!(
+        err.contains("bad.toml") && err.contains("scene.jet.phi0"),
+        "{err}"
+    );
+    assert!(
+        !Path::new(&out).exists(),
+        "nothing may be written for a refused job"
+    );
 }
 
 #[test]
@@ -135,8 +205,52 @@ fn unhealthy_job_stops_with_a_clear_error() {
         .replace("[run]", "[integrator]\ndt_over_tc = 0.02\n[run]");
     std::fs::write(&job, text).unwrap();
     let out = dir.path().join("out");
-    let o = granjet().arg("job").arg(&job).arg("--out").arg(&out).output().unwrap();
+    let o = granjet()
+        .arg("job")
+        .arg(&job)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
     assert!(!o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("numerical health") && err.contains("overlap"), "{err}");
+    assert!(
+        err.contains("numerical health") && err.contains("overlap"),
+        "{err}"
+    );
+}
+
+#[test]
+fn growing_energy_stops_a_dissipative_job() {
+    // A grain on a stiff tether: ωΔt = 0.5 makes AB2 gain about 3 % of energy
+    // per step, which the energy check must catch before anything else does.
+    let dir = tempfile::tempdir().unwrap();
+    let k = (0.5f64 / 0.002).powi(2);
+    std::fs::write(
+        dir.path().join("g.jsonl"),
+        format!(
+            "{{\"grain\": {{\"id\": 0, \"x\": 0, \"y\": 0, \"vx\": 0.1, \"diameter\": 1, \"mass\": 1, \"kind\": \"wall\"}}}}\n\
+             {{\"tether\": {{\"grain\": 0, \"k\": {k}, \"eta\": 0}}}}\n"
+        ),
+    )
+    .unwrap();
+    let job = dir.path().join("j.toml");
+    std::fs::write(
+        &job,
+        "[scene.grains]\nfile = \"g.jsonl\"\n[material]\ntc = 0.1\ne = 0.75\n[run]\nt_end = 10.0\n[health]\ncheck_interval = 0.02\n",
+    )
+    .unwrap();
+    let o = granjet()
+        .arg("job")
+        .arg(&job)
+        .arg("--out")
+        .arg(dir.path().join("out"))
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("numerical health") && err.contains("mechanical energy"),
+        "{err}"
+    );
 }

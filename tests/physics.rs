@@ -152,7 +152,10 @@ fn binary_collision_converges_first_and_second_order() {
         .map(|&h| worst_errors(1.0, 1.0, 1.0, "jet", h, true))
         .collect();
     for (h, e) in steps.iter().zip(&errs) {
-        eprintln!("dt/tc = {h}: worst |de/e| = {:.5} ({:.3} of eta_n dt/M), worst |dtc/tc| = {:.6}", e.0, e.2, e.1);
+        eprintln!(
+            "dt/tc = {h}: worst |de/e| = {:.5} ({:.3} of eta_n dt/M), worst |dtc/tc| = {:.6}",
+            e.0, e.2, e.1
+        );
     }
     for w in errs.windows(2) {
         let re = w[0].0 / w[1].0;

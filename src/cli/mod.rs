@@ -1,6 +1,7 @@
 //! Command-line interface: one file per subcommand.
 
 mod job;
+mod plan;
 
 use clap::{Parser, Subcommand};
 
@@ -16,11 +17,14 @@ pub struct Cli {
 enum Command {
     /// Run one job file and write its frames (HDF5, H5MD 1.1) to a directory.
     Job(job::JobArgs),
+    /// List a campaign's jobs (id, axis values, estimated cost); runs nothing.
+    Plan(plan::PlanArgs),
 }
 
 /// Run the chosen subcommand.
 pub fn dispatch(cli: Cli) -> granjet::error::Result<()> {
     match cli.command {
         Command::Job(a) => job::run(a),
+        Command::Plan(a) => plan::run(a),
     }
 }

@@ -215,6 +215,16 @@ impl System {
         }
     }
 
+    /// Advance by `n` steps through the frictional law whatever `μp` is: the
+    /// full path that a frictionless scene's shortcut must reproduce bit for
+    /// bit at `μp = 0` (for tests and benchmarks).
+    pub fn run_full_path(&mut self, n: u64) {
+        match self.scheme {
+            Scheme::Ab2 => self.run_with::<Coulomb, false>(n),
+            Scheme::VelocityVerlet => self.run_with::<Coulomb, true>(n),
+        }
+    }
+
     fn run_with<T: Tangential, const VERLET: bool>(&mut self, n: u64) {
         for _ in 0..n {
             if VERLET {

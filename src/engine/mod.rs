@@ -1,3 +1,4 @@
 //! Running jobs: the step loop with health checks, frames and progress.
 
+pub mod cost;
 pub mod job;

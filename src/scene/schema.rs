@@ -3,9 +3,13 @@
 
 /// `(file name under schemas/, JSON text)` of every generated schema.
 pub fn generated() -> Vec<(&'static str, String)> {
-    let pretty = |s: schemars::Schema| serde_json::to_string_pretty(&s).expect("schema serialises") + "\n";
+    let pretty =
+        |s: schemars::Schema| serde_json::to_string_pretty(&s).expect("schema serialises") + "\n";
     vec![
-        ("job.schema.json", pretty(schemars::schema_for!(super::job::JobSpec))),
+        (
+            "job.schema.json",
+            pretty(schemars::schema_for!(super::job::JobSpec)),
+        ),
         (
             "grainlist-line.schema.json",
             pretty(schemars::schema_for!(super::grainlist::Line)),

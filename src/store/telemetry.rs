@@ -1,0 +1,1390 @@
+//! Per-job telemetry in [MCAP](https://mcap.dev/spec) files.
+//!
+//! A job logs four topics, each a JSON-encoded message (`message_encoding = "json"`) with a
+//! self-contained JSON Schema (`schema encoding = "jsonschema"`, draft 2020-12, no `$ref`), so
+//! Foxglove and the official MCAP readers decode and plot them without any granjet code:
+//!
+//! | topic         | message           | schema name             | schema file                                   |
+//! |---------------|-------------------|-------------------------|-----------------------------------------------|
+//! | `/energy`     | [`EnergyMsg`]     | `granjet.EnergyMsg`     | `schemas/telemetry/energy.schema.json`        |
+//! | `/grains`     | [`GrainsMsg`]     | `granjet.GrainsMsg`     | `schemas/telemetry/grains.schema.json`        |
+//! | `/tg_center`  | [`TgMsg`]         | `granjet.TgMsg`         | `schemas/telemetry/tg_center.schema.json`     |
+//! | `/checkpoint` | [`CheckpointMsg`] | `granjet.CheckpointMsg` | `schemas/telemetry/checkpoint.schema.json`    |
+//!
+//! A message's bytes are `serde_json::to_vec` of the struct: its fields in declaration order.
+//! Non-finite floats come out as JSON `null` (serde_json's rule), which the schemas (`"number"`)
+//! do not admit; the simulation's health checks stop a job before that can happen.
+//!
+//! # Time
+//!
+//! MCAP times are unsigned nanoseconds, and a run starts at the negative simulated time
+//! `t = -0.5`, so every message gets `log_time = publish_time = round((t + 1000) · 1e9)`
+//! ([`TIME_OFFSET`], [`log_time`], [`sim_time`]): a time axis in Foxglove reads as
+//! `1000 s + t`. A time for which this is not a valid `u64` (non-finite, or `t < -1000`) is
+//! rejected with [`TelemetryError::Time`].
+//!
+//! # Segments
+//!
+//! A job writes its telemetry in segments, one file per segment: a new segment after every
+//! checkpoint, and on resume the segments newer than the checkpoint are discarded.
+//! [`TelemetryWriter`] writes one segment, [`read_all`] reads one back, and [`join`] joins
+//! segments into one file. Message sequence numbers count per channel from 0 in every file,
+//! so joining segments gives the very bytes of a single file written with all the messages.
+//!
+//! # Determinism
+//!
+//! The same calls give byte-identical files: no clock value is written anywhere; the four
+//! schemas and channels are registered up front in a fixed order (ids 1 to 4); and chunks are
+//! compressed with zstd at level 3 on the calling thread (`compression_threads = 0`: no zstd
+//! worker threads, whose output format differs from single-threaded zstd and whose default
+//! count, the number of physical CPUs, would make the bytes depend on the machine). Chunks
+//! close at a fixed uncompressed size (768 KiB), a function of the message bytes only.
+//!
+//! mcap 0.24 writes the summary section's copies of the schema and channel records in the
+//! iteration order of a `HashMap` with a randomly seeded hasher, so [`TelemetryWriter::finish`]
+//! puts them back into id order and recomputes the summary CRC. Each group keeps its length,
+//! so the summary offsets stay valid. The result is a standard, fully indexed MCAP file.
+
+use std::collections::BTreeMap;
+use std::fs::{File, OpenOptions};
+use std::io::{self, BufWriter, Read, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+
+use mcap::records::{op, MessageHeader, Record as McapRecord};
+use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
+use mcap::{Compression, McapError, WriteOptions, Writer};
+use serde::{Deserialize, Serialize};
+
+/// Topic of [`EnergyMsg`].
+pub const TOPIC_ENERGY: &str = "/energy";
+/// Topic of [`GrainsMsg`].
+pub const TOPIC_GRAINS: &str = "/grains";
+/// Topic of [`TgMsg`].
+pub const TOPIC_TG_CENTER: &str = "/tg_center";
+/// Topic of [`CheckpointMsg`].
+pub const TOPIC_CHECKPOINT: &str = "/checkpoint";
+
+/// Seconds added to the simulated time before it becomes an MCAP time, so that the run's
+/// negative start time (`t = -0.5`) maps to a non-negative count of nanoseconds.
+pub const TIME_OFFSET: f64 = 1000.0;
+
+/// MCAP `log_time` (and `publish_time`) of simulated time `t`: `round((t + 1000) · 1e9)`
+/// nanoseconds; `None` if that is not a `u64` (`t` non-finite, below -1000 or above ~1.8e10).
+pub fn log_time(t: f64) -> Option<u64> {
+    let ns = ((t + TIME_OFFSET) * 1e9).round();
+    // 2^64 is exact in f64; NaN fails both comparisons.
+    (ns >= 0.0 && ns < 18_446_744_073_709_551_616.0).then_some(ns as u64)
+}
+
+/// Simulated time of an MCAP `log_time`: the inverse of [`log_time`], up to its rounding to
+/// whole nanoseconds.
+pub fn sim_time(log_time: u64) -> f64 {
+    log_time as f64 / 1e9 - TIME_OFFSET
+}
+
+/// Errors of telemetry files; every variant names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum TelemetryError {
+    /// Creating, writing, syncing or reading the file failed.
+    #[error("telemetry file {}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The error of the operating system.
+        source: io::Error,
+    },
+    /// The MCAP library rejected a write, or could not read the file (bad magic, CRC
+    /// mismatch, truncated record, …).
+    #[error("telemetry file {}: MCAP: {message}", path.display())]
+    Mcap {
+        /// The file.
+        path: PathBuf,
+        /// What the MCAP library reported.
+        message: String,
+    },
+    /// A message could not be encoded to, or decoded from, JSON.
+    #[error("telemetry file {}: topic {topic}: JSON: {source}", path.display())]
+    Json {
+        /// The file.
+        path: PathBuf,
+        /// The message's topic.
+        topic: String,
+        /// What serde_json reported.
+        source: serde_json::Error,
+    },
+    /// A message's simulated time has no MCAP time (see [`log_time`]); nothing was written.
+    #[error(
+        "telemetry file {}: topic {topic}: simulated time {t} has no MCAP log time \
+         (needs a finite t >= -{TIME_OFFSET})",
+        path.display()
+    )]
+    Time {
+        /// The file.
+        path: PathBuf,
+        /// The message's topic.
+        topic: &'static str,
+        /// The rejected simulated time.
+        t: f64,
+    },
+    /// The file is a valid MCAP file but not granjet telemetry as this build writes it
+    /// (unknown topic, other encoding or schema), or its layout is not what the writer
+    /// expects.
+    #[error("telemetry file {}: {message}", path.display())]
+    Format {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+/// The parts of the mechanical energy at one step (topic `/energy`), in `m u0²`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct EnergyMsg {
+    /// Simulated time [d/u0].
+    pub t: f64,
+    /// Steps taken since the start of the run.
+    pub step: u64,
+    /// `Σ ½ m v²`.
+    pub kinetic: f64,
+    /// `Σ ½ I ω²`.
+    pub rotational: f64,
+    /// Elastic energy in the contacts.
+    pub contacts: f64,
+    /// Elastic energy of the tethers.
+    pub tethers: f64,
+    /// Elastic energy of the bonds.
+    pub bonds: f64,
+    /// Potential of the constant body forces, `−Σ F·x`.
+    pub body: f64,
+    /// Kinetic plus rotational energy carried away at the exits, cumulative.
+    pub exited: f64,
+    /// Energy dissipated by dashpots and friction, cumulative.
+    pub dissipated: f64,
+    /// Mechanical energy in the system: kinetic + rotational + contacts + tethers + bonds +
+    /// body.
+    pub total: f64,
+}
+
+/// Grain and contact counts and the overlap indicator at one step (topic `/grains`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct GrainsMsg {
+    /// Simulated time [d/u0].
+    pub t: f64,
+    /// Steps taken since the start of the run.
+    pub step: u64,
+    /// Grains in the system.
+    pub grains: u64,
+    /// Contacts (touching pairs).
+    pub contacts: u64,
+    /// Largest overlap over the smaller diameter of the pair, in the window ending here.
+    pub max_overlap: f64,
+    /// Grains deleted at the exits, cumulative.
+    pub exits: u64,
+}
+
+/// Granular temperature in the (a)-layer centre bin at one step (topic `/tg_center`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TgMsg {
+    /// Simulated time [d/u0].
+    pub t: f64,
+    /// Steps taken since the start of the run.
+    pub step: u64,
+    /// Granular temperature [u0²].
+    pub tg: f64,
+    /// Grain samples averaged into `tg`.
+    pub samples: u64,
+}
+
+/// A checkpoint was written at this step (topic `/checkpoint`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct CheckpointMsg {
+    /// Simulated time [d/u0].
+    pub t: f64,
+    /// Steps taken since the start of the run.
+    pub step: u64,
+    /// The checkpoint file.
+    pub file: String,
+}
+
+/// One topic: its name, schema name and schema text.
+struct TopicSpec {
+    topic: &'static str,
+    schema_name: &'static str,
+    schema: &'static str,
+}
+
+/// The topics in registration order: index `i` has schema id and channel id `i + 1`.
+const TOPICS: [TopicSpec; 4] = [
+    TopicSpec {
+        topic: TOPIC_ENERGY,
+        schema_name: "granjet.EnergyMsg",
+        schema: include_str!("../../schemas/telemetry/energy.schema.json"),
+    },
+    TopicSpec {
+        topic: TOPIC_GRAINS,
+        schema_name: "granjet.GrainsMsg",
+        schema: include_str!("../../schemas/telemetry/grains.schema.json"),
+    },
+    TopicSpec {
+        topic: TOPIC_TG_CENTER,
+        schema_name: "granjet.TgMsg",
+        schema: include_str!("../../schemas/telemetry/tg_center.schema.json"),
+    },
+    TopicSpec {
+        topic: TOPIC_CHECKPOINT,
+        schema_name: "granjet.CheckpointMsg",
+        schema: include_str!("../../schemas/telemetry/checkpoint.schema.json"),
+    },
+];
+const ENERGY: usize = 0;
+const GRAINS: usize = 1;
+const TG_CENTER: usize = 2;
+const CHECKPOINT: usize = 3;
+
+const MESSAGE_ENCODING: &str = "json";
+const SCHEMA_ENCODING: &str = "jsonschema";
+
+/// The embedded schemas as `(MCAP schema name, JSON Schema text)`, in registration order
+/// (`/energy`, `/grains`, `/tg_center`, `/checkpoint`).
+pub fn schemas() -> Vec<(&'static str, &'static str)> {
+    TOPICS.iter().map(|s| (s.schema_name, s.schema)).collect()
+}
+
+/// The writer's options; every one that shapes the bytes is spelled out, none left to a
+/// library default.
+fn write_options() -> WriteOptions {
+    WriteOptions::new()
+        .profile("")
+        .library(concat!("granjet-", env!("CARGO_PKG_VERSION")))
+        .compression(Some(Compression::Zstd))
+        .compression_level(3)
+        .compression_threads(0)
+        .use_chunks(true)
+        .chunk_size(Some(768 * 1024))
+        .disable_seeking(false)
+        .emit_summary_records(true)
+        .emit_summary_offsets(true)
+        .emit_message_indexes(true)
+        .calculate_chunk_crcs(true)
+        .calculate_data_section_crc(true)
+        .calculate_summary_section_crc(true)
+}
+
+fn io_err(path: &Path) -> impl FnOnce(io::Error) -> TelemetryError + '_ {
+    move |source| TelemetryError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+fn mcap_err(path: &Path) -> impl FnOnce(McapError) -> TelemetryError + '_ {
+    move |e| match e {
+        McapError::Io(source) => TelemetryError::Io {
+            path: path.to_path_buf(),
+            source,
+        },
+        e => TelemetryError::Mcap {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        },
+    }
+}
+
+fn format_err(path: &Path, message: String) -> TelemetryError {
+    TelemetryError::Format {
+        path: path.to_path_buf(),
+        message,
+    }
+}
+
+/// Writes one telemetry segment file.
+///
+/// Dropping a writer without [`finish`](Self::finish) still finishes the file (the same
+/// bytes), but ignores errors and does not fsync.
+pub struct TelemetryWriter {
+    path: PathBuf,
+    /// `Some` until the file is finished.
+    writer: Option<Writer<BufWriter<File>>>,
+    /// Channel id of each topic.
+    channels: [u16; 4],
+    /// Next sequence number of each topic.
+    sequence: [u32; 4],
+}
+
+impl TelemetryWriter {
+    /// Create (truncate) one segment file; registers the four schemas and channels up front
+    /// in a fixed order.
+    pub fn create(path: &Path) -> Result<Self, TelemetryError> {
+        // Read access too: `finish` reads the summary back to put it in order.
+        let file = OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(true)
+            .open(path)
+            .map_err(io_err(path))?;
+        let mut writer = write_options()
+            .create(BufWriter::new(file))
+            .map_err(mcap_err(path))?;
+        let mut channels = [0u16; 4];
+        for (spec, channel) in TOPICS.iter().zip(&mut channels) {
+            let schema = writer
+                .add_schema(spec.schema_name, SCHEMA_ENCODING, spec.schema.as_bytes())
+                .map_err(mcap_err(path))?;
+            *channel = writer
+                .add_channel(schema, spec.topic, MESSAGE_ENCODING, &BTreeMap::new())
+                .map_err(mcap_err(path))?;
+        }
+        Ok(Self {
+            path: path.to_path_buf(),
+            writer: Some(writer),
+            channels,
+            sequence: [0; 4],
+        })
+    }
+
+    /// Log an energy message on `/energy` at its time `m.t`.
+    pub fn energy(&mut self, m: &EnergyMsg) -> Result<(), TelemetryError> {
+        self.message(ENERGY, m.t, m)
+    }
+
+    /// Log a grains message on `/grains` at its time `m.t`.
+    pub fn grains(&mut self, m: &GrainsMsg) -> Result<(), TelemetryError> {
+        self.message(GRAINS, m.t, m)
+    }
+
+    /// Log a granular-temperature message on `/tg_center` at its time `m.t`.
+    pub fn tg_center(&mut self, m: &TgMsg) -> Result<(), TelemetryError> {
+        self.message(TG_CENTER, m.t, m)
+    }
+
+    /// Log a checkpoint message on `/checkpoint` at its time `m.t`.
+    pub fn checkpoint(&mut self, m: &CheckpointMsg) -> Result<(), TelemetryError> {
+        self.message(CHECKPOINT, m.t, m)
+    }
+
+    fn message<T: Serialize>(&mut self, k: usize, t: f64, m: &T) -> Result<(), TelemetryError> {
+        let topic = TOPICS[k].topic;
+        let time = log_time(t).ok_or_else(|| TelemetryError::Time {
+            path: self.path.clone(),
+            topic,
+            t,
+        })?;
+        let data = serde_json::to_vec(m).map_err(|source| TelemetryError::Json {
+            path: self.path.clone(),
+            topic: topic.into(),
+            source,
+        })?;
+        self.raw(k, time, time, &data)
+    }
+
+    /// Write encoded message bytes on topic `k`, with the next sequence number.
+    fn raw(
+        &mut self,
+        k: usize,
+        log_time: u64,
+        publish_time: u64,
+        data: &[u8],
+    ) -> Result<(), TelemetryError> {
+        let writer = self.writer.as_mut().expect("the writer is present until finish");
+        let header = MessageHeader {
+            channel_id: self.channels[k],
+            sequence: self.sequence[k],
+            log_time,
+            publish_time,
+        };
+        writer
+            .write_to_known_channel(&header, data)
+            .map_err(mcap_err(&self.path))?;
+        self.sequence[k] = self.sequence[k].wrapping_add(1);
+        Ok(())
+    }
+
+    /// Finish the file (summary, footer), flush and fsync it.
+    pub fn finish(mut self) -> Result<(), TelemetryError> {
+        let writer = self.writer.take().expect("the writer is present until finish");
+        let file = complete(&self.path, writer)?;
+        file.sync_all().map_err(io_err(&self.path))
+    }
+}
+
+impl Drop for TelemetryWriter {
+    fn drop(&mut self) {
+        if let Some(writer) = self.writer.take() {
+            let _ = complete(&self.path, writer);
+        }
+    }
+}
+
+/// Write the summary and footer, flush, and put the summary's schema and channel records in
+/// id order.
+fn complete(path: &Path, mut writer: Writer<BufWriter<File>>) -> Result<File, TelemetryError> {
+    writer.finish().map_err(mcap_err(path))?;
+    let mut file = writer
+        .into_inner()
+        .into_inner()
+        .map_err(|e| io_err(path)(e.into_error()))?;
+    canonical_summary(path, &mut file)?;
+    Ok(file)
+}
+
+/// Length of the footer record: opcode, record length, summary start, summary offset start,
+/// summary CRC.
+const FOOTER_RECORD: u64 = 1 + 8 + 8 + 8 + 4;
+/// The bytes of the footer record the summary CRC covers (all but the CRC).
+const FOOTER_CRC_PART: usize = 1 + 8 + 8 + 8;
+
+fn u64_at(b: &[u8], at: usize) -> u64 {
+    u64::from_le_bytes(b[at..at + 8].try_into().expect("8 bytes"))
+}
+
+/// Sort each run of schema records and each run of channel records of the summary section by
+/// id, and rewrite the summary CRC. The file's layout is checked first (footer, record
+/// framing, the CRC as written), so a change in the MCAP library shows up as an error rather
+/// than a corrupt file.
+fn canonical_summary(path: &Path, file: &mut File) -> Result<(), TelemetryError> {
+    let bad = |what: &str| format_err(path, format!("unexpected layout after writing: {what}"));
+    let len = file.seek(SeekFrom::End(0)).map_err(io_err(path))?;
+    let magic = mcap::MAGIC.len() as u64;
+    if len < 2 * magic + FOOTER_RECORD {
+        return Err(bad("file too short"));
+    }
+    let footer_at = len - magic - FOOTER_RECORD;
+    let mut footer = [0u8; FOOTER_RECORD as usize];
+    file.seek(SeekFrom::Start(footer_at)).map_err(io_err(path))?;
+    file.read_exact(&mut footer).map_err(io_err(path))?;
+    if footer[0] != op::FOOTER || u64_at(&footer, 1) != FOOTER_RECORD - 9 {
+        return Err(bad("no footer record before the end magic"));
+    }
+    let summary_start = u64_at(&footer, 9);
+    let crc_written = u32::from_le_bytes(footer[25..29].try_into().expect("4 bytes"));
+    if summary_start == 0 {
+        return Ok(());
+    }
+    if summary_start < magic || summary_start > footer_at {
+        return Err(bad("summary start out of range"));
+    }
+    let mut summary = vec![0u8; (footer_at - summary_start) as usize];
+    file.seek(SeekFrom::Start(summary_start))
+        .map_err(io_err(path))?;
+    file.read_exact(&mut summary).map_err(io_err(path))?;
+    if crc32(&[&summary, &footer[..FOOTER_CRC_PART]]) != crc_written {
+        return Err(bad("summary CRC does not match"));
+    }
+
+    // Records as (opcode, byte range), in file order.
+    let mut records = Vec::new();
+    let mut at = 0usize;
+    while at < summary.len() {
+        if summary.len() - at < 9 {
+            return Err(bad("truncated record in the summary"));
+        }
+        let body = u64_at(&summary, at + 1);
+        let end = (at as u64 + 9)
+            .checked_add(body)
+            .filter(|&e| e <= summary.len() as u64)
+            .ok_or_else(|| bad("record overruns the summary"))? as usize;
+        records.push((summary[at], at..end));
+        at = end;
+    }
+    let mut sorted = Vec::with_capacity(summary.len());
+    let mut i = 0;
+    while i < records.len() {
+        let opcode = records[i].0;
+        let mut j = i + 1;
+        while j < records.len() && records[j].0 == opcode {
+            j += 1;
+        }
+        let mut run = records[i..j].to_vec();
+        if opcode == op::SCHEMA || opcode == op::CHANNEL {
+            // Both records begin with their u16 id.
+            if run.iter().any(|(_, r)| r.len() < 9 + 2) {
+                return Err(bad("schema or channel record without an id"));
+            }
+            run.sort_by_key(|(_, r)| u16::from_le_bytes([summary[r.start + 9], summary[r.start + 10]]));
+        }
+        for (_, r) in run {
+            sorted.extend_from_slice(&summary[r]);
+        }
+        i = j;
+    }
+    debug_assert_eq!(sorted.len(), summary.len());
+    if sorted == summary {
+        return Ok(());
+    }
+    let crc = crc32(&[&sorted, &footer[..FOOTER_CRC_PART]]);
+    file.seek(SeekFrom::Start(summary_start))
+        .map_err(io_err(path))?;
+    file.write_all(&sorted).map_err(io_err(path))?;
+    file.seek(SeekFrom::Start(footer_at + FOOTER_CRC_PART as u64))
+        .map_err(io_err(path))?;
+    file.write_all(&crc.to_le_bytes()).map_err(io_err(path))?;
+    file.flush().map_err(io_err(path))
+}
+
+/// CRC-32 (ISO-HDLC, the one MCAP uses) of the concatenated parts.
+fn crc32(parts: &[&[u8]]) -> u32 {
+    let mut c = !0u32;
+    for &b in parts.iter().flat_map(|p| p.iter()) {
+        c ^= u32::from(b);
+        for _ in 0..8 {
+            c = (c >> 1) ^ (0xEDB8_8320 & (c & 1).wrapping_neg());
+        }
+    }
+    !c
+}
+
+/// One decoded message.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Record {
+    /// The channel's topic.
+    pub topic: String,
+    /// MCAP log time [ns] (see [`log_time`]).
+    pub log_time: u64,
+    /// The message, parsed.
+    pub json: serde_json::Value,
+}
+
+/// A channel as read from a file.
+#[derive(Clone, Debug, PartialEq)]
+struct ChannelInfo {
+    topic: String,
+    message_encoding: String,
+    /// `(name, encoding, data)`, if the channel has a schema.
+    schema: Option<(String, String, Vec<u8>)>,
+}
+
+/// A message as read from a file, undecoded.
+struct RawMessage {
+    channel: u16,
+    log_time: u64,
+    publish_time: u64,
+    data: Vec<u8>,
+}
+
+/// The channels and the messages (in file order) of one file.
+struct Contents {
+    channels: BTreeMap<u16, ChannelInfo>,
+    messages: Vec<RawMessage>,
+}
+
+/// Read a whole file front to back, checking the magic at both ends and every CRC (chunks,
+/// data section, summary section).
+fn read_contents(path: &Path) -> Result<Contents, TelemetryError> {
+    let mut file = File::open(path).map_err(io_err(path))?;
+    let size = file.metadata().map_err(io_err(path))?.len();
+    let mut reader = LinearReader::new_with_options(
+        LinearReaderOptions::default()
+            .with_validate_chunk_crcs(true)
+            .with_validate_data_section_crc(true)
+            .with_validate_summary_section_crc(true)
+            .with_check_finishes_after_end_magic(true)
+            .with_record_length_limit(usize::try_from(size).unwrap_or(usize::MAX)),
+    );
+    let mut schemas: BTreeMap<u16, (String, String, Vec<u8>)> = BTreeMap::new();
+    let mut channels: BTreeMap<u16, ChannelInfo> = BTreeMap::new();
+    let mut messages = Vec::new();
+    // A mismatch between a record and its summary copy is reported only once the whole file
+    // has been read, so that a failed CRC (the likely cause) is the error reported.
+    let mut conflict = None;
+    while let Some(event) = reader.next_event() {
+        let (opcode, data) = match event.map_err(mcap_err(path))? {
+            LinearReadEvent::ReadRequest(n) => {
+                let got = file.read(reader.insert(n)).map_err(io_err(path))?;
+                reader.notify_read(got);
+                continue;
+            }
+            LinearReadEvent::Record { opcode, data } => (opcode, data),
+        };
+        match mcap::parse_record(opcode, data).map_err(mcap_err(path))? {
+            McapRecord::Schema { header, data } => {
+                let schema = (header.name, header.encoding, data.into_owned());
+                if let Some(old) = schemas.insert(header.id, schema.clone()) {
+                    if old != schema && conflict.is_none() {
+                        conflict = Some(format!("two different schemas have id {}", header.id));
+                    }
+                }
+            }
+            McapRecord::Channel(c) => {
+                let schema = match c.schema_id {
+                    0 => None,
+                    id => Some(schemas.get(&id).cloned().ok_or_else(|| {
+                        format_err(
+                            path,
+                            format!("channel {} ({}) has unknown schema {id}", c.id, c.topic),
+                        )
+                    })?),
+                };
+                let info = ChannelInfo {
+                    topic: c.topic,
+                    message_encoding: c.message_encoding,
+                    schema,
+                };
+                if let Some(old) = channels.insert(c.id, info.clone()) {
+                    if old != info && conflict.is_none() {
+                        conflict = Some(format!("two different channels have id {}", c.id));
+                    }
+                }
+            }
+            McapRecord::Message { header, data } => {
+                if !channels.contains_key(&header.channel_id) {
+                    return Err(format_err(
+                        path,
+                        format!(
+                            "message {} on unknown channel {}",
+                            header.sequence, header.channel_id
+                        ),
+                    ));
+                }
+                messages.push(RawMessage {
+                    channel: header.channel_id,
+                    log_time: header.log_time,
+                    publish_time: header.publish_time,
+                    data: data.into_owned(),
+                });
+            }
+            _ => {}
+        }
+    }
+    match conflict {
+        Some(message) => Err(format_err(path, message)),
+        None => Ok(Contents { channels, messages }),
+    }
+}
+
+/// Read every message of a file in log-time order (ties in file order).
+///
+/// The whole file is checked: magic at both ends and every CRC. Channels need not be this
+/// module's, but every message must be JSON.
+pub fn read_all(path: &Path) -> Result<Vec<Record>, TelemetryError> {
+    let contents = read_contents(path)?;
+    let mut records = contents
+        .messages
+        .into_iter()
+        .map(|m| {
+            let topic = contents.channels[&m.channel].topic.clone();
+            match parse_json(&m.data) {
+                Ok(json) => Ok(Record {
+                    topic,
+                    log_time: m.log_time,
+                    json,
+                }),
+                Err(source) => Err(TelemetryError::Json {
+                    path: path.to_path_buf(),
+                    topic,
+                    source,
+                }),
+            }
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    records.sort_by_key(|r| r.log_time); // stable: ties stay in file order
+    Ok(records)
+}
+
+/// JSON text to a [`serde_json::Value`], every number parsed correctly rounded.
+///
+/// serde_json without its `float_roundtrip` feature (off in this crate) parses some floats
+/// one unit in the last place off, so a message would not read back as the value written.
+/// serde_json checks the text first (its errors give line and column); then this parser
+/// builds the value, with `str::parse::<f64>` for every number with a fraction or exponent.
+fn parse_json(text: &[u8]) -> Result<serde_json::Value, serde_json::Error> {
+    serde_json::from_slice::<serde::de::IgnoredAny>(text)?;
+    let mut p = JsonParser { s: text, i: 0 };
+    p.ws();
+    let v = p.value(0)?;
+    p.ws();
+    if p.i != p.s.len() {
+        return Err(p.err("trailing characters"));
+    }
+    Ok(v)
+}
+
+/// A strict RFC 8259 parser over a byte slice (see [`parse_json`]).
+struct JsonParser<'a> {
+    s: &'a [u8],
+    i: usize,
+}
+
+impl JsonParser<'_> {
+    /// serde_json's recursion limit.
+    const MAX_DEPTH: usize = 128;
+
+    fn err(&self, what: &str) -> serde_json::Error {
+        serde::de::Error::custom(format_args!("{what} at byte {}", self.i))
+    }
+
+    fn peek(&self) -> Option<u8> {
+        self.s.get(self.i).copied()
+    }
+
+    fn ws(&mut self) {
+        while let Some(b' ' | b'\t' | b'\n' | b'\r') = self.peek() {
+            self.i += 1;
+        }
+    }
+
+    fn eat(&mut self, b: u8) -> bool {
+        let hit = self.peek() == Some(b);
+        self.i += usize::from(hit);
+        hit
+    }
+
+    fn value(&mut self, depth: usize) -> Result<serde_json::Value, serde_json::Error> {
+        use serde_json::Value;
+        if depth > Self::MAX_DEPTH {
+            return Err(self.err("recursion limit exceeded"));
+        }
+        match self.peek() {
+            Some(b'{') => {
+                self.i += 1;
+                let mut map = serde_json::Map::new();
+                self.ws();
+                if self.eat(b'}') {
+                    return Ok(Value::Object(map));
+                }
+                loop {
+                    self.ws();
+                    if self.peek() != Some(b'"') {
+                        return Err(self.err("expected a key"));
+                    }
+                    let key = self.string()?;
+                    self.ws();
+                    if !self.eat(b':') {
+                        return Err(self.err("expected `:`"));
+                    }
+                    self.ws();
+                    let v = self.value(depth + 1)?;
+                    map.insert(key, v);
+                    self.ws();
+                    if self.eat(b'}') {
+                        return Ok(Value::Object(map));
+                    }
+                    if !self.eat(b',') {
+                        return Err(self.err("expected `,` or `}`"));
+                    }
+                }
+            }
+            Some(b'[') => {
+                self.i += 1;
+                let mut items = Vec::new();
+                self.ws();
+                if self.eat(b']') {
+                    return Ok(Value::Array(items));
+                }
+                loop {
+                    self.ws();
+                    items.push(self.value(depth + 1)?);
+                    self.ws();
+                    if self.eat(b']') {
+                        return Ok(Value::Array(items));
+                    }
+                    if !self.eat(b',') {
+                        return Err(self.err("expected `,` or `]`"));
+                    }
+                }
+            }
+            Some(b'"') => Ok(Value::String(self.string()?)),
+            Some(b't') => self.literal("true", Value::Bool(true)),
+            Some(b'f') => self.literal("false", Value::Bool(false)),
+            Some(b'n') => self.literal("null", Value::Null),
+            Some(b'-' | b'0'..=b'9') => self.number(),
+            _ => Err(self.err("expected a value")),
+        }
+    }
+
+    fn literal(
+        &mut self,
+        word: &str,
+        v: serde_json::Value,
+    ) -> Result<serde_json::Value, serde_json::Error> {
+        if self.s[self.i..].starts_with(word.as_bytes()) {
+            self.i += word.len();
+            Ok(v)
+        } else {
+            Err(self.err("expected a value"))
+        }
+    }
+
+    fn digits(&mut self) -> usize {
+        let start = self.i;
+        while let Some(b'0'..=b'9') = self.peek() {
+            self.i += 1;
+        }
+        self.i - start
+    }
+
+    /// A number as serde_json types it: `u64`, else `i64` for negative integers that fit,
+    /// else `f64`.
+    fn number(&mut self) -> Result<serde_json::Value, serde_json::Error> {
+        let start = self.i;
+        self.eat(b'-');
+        let int = self.digits();
+        let mut integer = true;
+        if self.eat(b'.') {
+            integer = false;
+            if self.digits() == 0 {
+                return Err(self.err("expected a digit"));
+            }
+        }
+        if self.eat(b'e') || self.eat(b'E') {
+            integer = false;
+            if !self.eat(b'+') {
+                self.eat(b'-');
+            }
+            if self.digits() == 0 {
+                return Err(self.err("expected a digit"));
+            }
+        }
+        if int == 0 {
+            return Err(self.err("expected a digit"));
+        }
+        let text = std::str::from_utf8(&self.s[start..self.i]).expect("ASCII");
+        if integer {
+            if let Ok(u) = text.parse::<u64>() {
+                return Ok(u.into());
+            }
+            // serde_json reads `-0` as the float -0.0.
+            if let Ok(i @ (..=-1)) = text.parse::<i64>() {
+                return Ok(i.into());
+            }
+        }
+        let x: f64 = text.parse().map_err(|_| self.err("invalid number"))?;
+        serde_json::Number::from_f64(x)
+            .map(serde_json::Value::Number)
+            .ok_or_else(|| self.err("number out of range"))
+    }
+
+    fn hex4(&mut self) -> Result<u32, serde_json::Error> {
+        let hex = self
+            .s
+            .get(self.i..self.i + 4)
+            .and_then(|h| std::str::from_utf8(h).ok())
+            .and_then(|h| u32::from_str_radix(h, 16).ok())
+            .ok_or_else(|| self.err("invalid \\u escape"))?;
+        self.i += 4;
+        Ok(hex)
+    }
+
+    fn string(&mut self) -> Result<String, serde_json::Error> {
+        self.i += 1; // the opening quote
+        let mut out = Vec::new();
+        loop {
+            let Some(b) = self.peek() else {
+                return Err(self.err("unterminated string"));
+            };
+            self.i += 1;
+            match b {
+                b'"' => break,
+                b'\\' => {
+                    let Some(e) = self.peek() else {
+                        return Err(self.err("unterminated string"));
+                    };
+                    self.i += 1;
+                    let c = match e {
+                        b'"' => '"',
+                        b'\\' => '\\',
+                        b'/' => '/',
+                        b'b' => '\u{8}',
+                        b'f' => '\u{c}',
+                        b'n' => '\n',
+                        b'r' => '\r',
+                        b't' => '\t',
+                        b'u' => {
+                            let hi = self.hex4()?;
+                            let code = if (0xD800..0xDC00).contains(&hi) {
+                                if !(self.eat(b'\\') && self.eat(b'u')) {
+                                    return Err(self.err("lone surrogate"));
+                                }
+                                let lo = self.hex4()?;
+                                if !(0xDC00..0xE000).contains(&lo) {
+                                    return Err(self.err("lone surrogate"));
+                                }
+                                0x10000 + ((hi - 0xD800) << 10) + (lo - 0xDC00)
+                            } else {
+                                hi
+                            };
+                            char::from_u32(code).ok_or_else(|| self.err("lone surrogate"))?
+                        }
+                        _ => return Err(self.err("invalid escape")),
+                    };
+                    out.extend_from_slice(c.encode_utf8(&mut [0; 4]).as_bytes());
+                }
+                0x00..=0x1F => return Err(self.err("control character in string")),
+                _ => out.push(b),
+            }
+        }
+        String::from_utf8(out).map_err(|_| self.err("invalid UTF-8"))
+    }
+}
+
+/// Join segment files (given in order) into one file with the same messages, deterministically.
+///
+/// The messages are copied byte for byte (data, log and publish times) in segment order and,
+/// within a segment, in file order; sequence numbers are counted afresh per channel, so the
+/// result is byte-identical to one file written with all the messages by a single
+/// [`TelemetryWriter`]. Every segment is read (and checked) before `out` is created, so `out`
+/// may be one of the segments. A segment with a topic, message encoding or schema other than
+/// this build's is rejected with [`TelemetryError::Format`].
+pub fn join(segments: &[PathBuf], out: &Path) -> Result<(), TelemetryError> {
+    let mut all = Vec::with_capacity(segments.len());
+    for path in segments {
+        let contents = read_contents(path)?;
+        // Topic index of every channel id that carries messages.
+        let mut topic_of = BTreeMap::new();
+        for (&id, c) in &contents.channels {
+            let k = TOPICS
+                .iter()
+                .position(|s| s.topic == c.topic)
+                .ok_or_else(|| format_err(path, format!("unknown topic {}", c.topic)))?;
+            let spec = &TOPICS[k];
+            let ours = Some((
+                spec.schema_name.to_string(),
+                SCHEMA_ENCODING.to_string(),
+                spec.schema.as_bytes().to_vec(),
+            ));
+            if c.message_encoding != MESSAGE_ENCODING || c.schema != ours {
+                return Err(format_err(
+                    path,
+                    format!(
+                        "topic {} has another message encoding or schema than this build writes",
+                        c.topic
+                    ),
+                ));
+            }
+            topic_of.insert(id, k);
+        }
+        all.push((topic_of, contents.messages));
+    }
+    let mut writer = TelemetryWriter::create(out)?;
+    for (topic_of, messages) in &all {
+        for m in messages {
+            writer.raw(topic_of[&m.channel], m.log_time, m.publish_time, &m.data)?;
+        }
+    }
+    writer.finish()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::collections::BTreeSet;
+
+    /// One logging call.
+    #[derive(Clone)]
+    enum Call {
+        E(EnergyMsg),
+        G(GrainsMsg),
+        T(TgMsg),
+        C(CheckpointMsg),
+    }
+
+    fn calls(n: u64) -> Vec<Call> {
+        let mut out = Vec::new();
+        for step in 0..n {
+            let t = -0.5 + step as f64 * 0.001;
+            let x = step as f64;
+            out.push(Call::E(EnergyMsg {
+                t,
+                step,
+                kinetic: 1.0 + x,
+                rotational: 0.25 * x,
+                contacts: 1e-3 * x,
+                tethers: 0.5,
+                bonds: 0.125,
+                body: -2.0 * x,
+                exited: 0.0,
+                dissipated: 1e-6 * x * x,
+                total: 1.0 + 0.251 * x,
+            }));
+            if step % 2 == 0 {
+                out.push(Call::G(GrainsMsg {
+                    t,
+                    step,
+                    grains: 1000 - step,
+                    contacts: 3 * step,
+                    max_overlap: 0.01 + 1e-4 * x,
+                    exits: step,
+                }));
+            }
+            if step % 3 == 0 {
+                out.push(Call::T(TgMsg {
+                    t,
+                    step,
+                    tg: 1.0 / (1.0 + x),
+                    samples: 10 + step,
+                }));
+            }
+            if step % 5 == 4 {
+                out.push(Call::C(CheckpointMsg {
+                    t,
+                    step,
+                    file: format!("checkpoint-{step:06}.bin"),
+                }));
+            }
+        }
+        out
+    }
+
+    fn write(path: &Path, calls: &[Call]) {
+        let mut w = TelemetryWriter::create(path).unwrap();
+        for c in calls {
+            match c {
+                Call::E(m) => w.energy(m).unwrap(),
+                Call::G(m) => w.grains(m).unwrap(),
+                Call::T(m) => w.tg_center(m).unwrap(),
+                Call::C(m) => w.checkpoint(m).unwrap(),
+            }
+        }
+        w.finish().unwrap();
+    }
+
+    /// What `read_all` should give for `calls` (written in time order).
+    fn expected(calls: &[Call]) -> Vec<Record> {
+        let rec = |topic: &str, t: f64, json: serde_json::Value| Record {
+            topic: topic.into(),
+            log_time: log_time(t).unwrap(),
+            json,
+        };
+        calls
+            .iter()
+            .map(|c| match c {
+                Call::E(m) => rec(TOPIC_ENERGY, m.t, serde_json::to_value(m).unwrap()),
+                Call::G(m) => rec(TOPIC_GRAINS, m.t, serde_json::to_value(m).unwrap()),
+                Call::T(m) => rec(TOPIC_TG_CENTER, m.t, serde_json::to_value(m).unwrap()),
+                Call::C(m) => rec(TOPIC_CHECKPOINT, m.t, serde_json::to_value(m).unwrap()),
+            })
+            .collect()
+    }
+
+    #[test]
+    fn round_trip() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("seg.mcap");
+        let calls = calls(12);
+        write(&path, &calls);
+        let got = read_all(&path).unwrap();
+        assert_eq!(got, expected(&calls));
+        // Back to the structs, bit for bit.
+        for (c, r) in calls.iter().zip(&got) {
+            match c {
+                Call::E(m) => assert_eq!(&serde_json::from_value::<EnergyMsg>(r.json.clone()).unwrap(), m),
+                Call::G(m) => assert_eq!(&serde_json::from_value::<GrainsMsg>(r.json.clone()).unwrap(), m),
+                Call::T(m) => assert_eq!(&serde_json::from_value::<TgMsg>(r.json.clone()).unwrap(), m),
+                Call::C(m) => assert_eq!(&serde_json::from_value::<CheckpointMsg>(r.json.clone()).unwrap(), m),
+            }
+        }
+    }
+
+    #[test]
+    fn read_all_orders_by_log_time_then_file_order() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("seg.mcap");
+        let mut w = TelemetryWriter::create(&path).unwrap();
+        let g = |t: f64, step: u64| GrainsMsg { t, step, ..Default::default() };
+        w.grains(&g(1.0, 3)).unwrap();
+        w.grains(&g(0.0, 1)).unwrap();
+        w.tg_center(&TgMsg { t: 0.0, step: 2, ..Default::default() }).unwrap();
+        w.finish().unwrap();
+        let got: Vec<_> = read_all(&path)
+            .unwrap()
+            .into_iter()
+            .map(|r| r.json["step"].as_u64().unwrap())
+            .collect();
+        assert_eq!(got, [1, 2, 3]);
+    }
+
+    #[test]
+    fn identical_calls_give_identical_bytes() {
+        let dir = tempfile::tempdir().unwrap();
+        let calls = calls(40);
+        // Every writer's summary HashMap gets a new random seed, so several files exercise
+        // the reordering of the summary.
+        let files: Vec<Vec<u8>> = (0..8)
+            .map(|i| {
+                let path = dir.path().join(format!("seg{i}.mcap"));
+                write(&path, &calls);
+                std::fs::read(&path).unwrap()
+            })
+            .collect();
+        for f in &files[1..] {
+            assert!(f == &files[0], "two files of the same calls differ");
+        }
+        // A dropped (unfinished) writer completes the same file.
+        let path = dir.path().join("dropped.mcap");
+        {
+            let mut w = TelemetryWriter::create(&path).unwrap();
+            for c in &calls {
+                match c {
+                    Call::E(m) => w.energy(m).unwrap(),
+                    Call::G(m) => w.grains(m).unwrap(),
+                    Call::T(m) => w.tg_center(m).unwrap(),
+                    Call::C(m) => w.checkpoint(m).unwrap(),
+                }
+            }
+        }
+        assert!(std::fs::read(&path).unwrap() == files[0]);
+    }
+
+    #[test]
+    fn summary_is_complete_and_in_id_order() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("seg.mcap");
+        write(&path, &calls(10));
+        let bytes = std::fs::read(&path).unwrap();
+        let summary = mcap::Summary::read(&bytes).unwrap().expect("a summary");
+        assert_eq!(summary.schemas.len(), 4);
+        assert_eq!(summary.channels.len(), 4);
+        assert!(!summary.chunk_indexes.is_empty());
+        for (k, spec) in TOPICS.iter().enumerate() {
+            let c = &summary.channels[&(k as u16 + 1)];
+            assert_eq!(c.topic, spec.topic);
+            assert_eq!(c.message_encoding, "json");
+            let s = c.schema.as_ref().unwrap();
+            assert_eq!((s.id, s.name.as_str()), (k as u16 + 1, spec.schema_name));
+            assert_eq!(s.encoding, "jsonschema");
+            assert_eq!(&s.data[..], spec.schema.as_bytes());
+        }
+        // The summary's schema and channel records, in file order, have ids 1, 2, 3, 4.
+        let footer = mcap::read::footer(&bytes).unwrap();
+        let mut ids = Vec::new();
+        for r in mcap::read::LinearReader::sans_magic(&bytes[footer.summary_start as usize..]) {
+            match r.unwrap() {
+                McapRecord::Schema { header, .. } => ids.push(("schema", header.id)),
+                McapRecord::Channel(c) => ids.push(("channel", c.id)),
+                McapRecord::Footer(_) => break,
+                _ => {}
+            }
+        }
+        let want: Vec<_> = (1..=4)
+            .map(|i| ("schema", i))
+            .chain((1..=4).map(|i| ("channel", i)))
+            .collect();
+        assert_eq!(ids, want);
+    }
+
+    #[test]
+    fn join_equals_single_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let calls = calls(30);
+        // Segments split right after checkpoint messages, as a job writes them.
+        let cuts: Vec<usize> = calls
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| matches!(c, Call::C(_)))
+            .map(|(i, _)| i + 1)
+            .collect();
+        let (a, b) = (cuts[1], cuts[3]);
+        let parts = [&calls[..a], &calls[a..b], &calls[b..]];
+        let segments: Vec<PathBuf> = parts
+            .iter()
+            .enumerate()
+            .map(|(i, part)| {
+                let p = dir.path().join(format!("seg{i}.mcap"));
+                write(&p, part);
+                p
+            })
+            .collect();
+        let single = dir.path().join("single.mcap");
+        write(&single, &calls);
+        let joined = dir.path().join("joined.mcap");
+        join(&segments, &joined).unwrap();
+        assert_eq!(read_all(&joined).unwrap(), read_all(&single).unwrap());
+        assert_eq!(read_all(&joined).unwrap(), expected(&calls));
+        assert!(std::fs::read(&joined).unwrap() == std::fs::read(&single).unwrap());
+        // Joining one segment reproduces it; joining in place works.
+        let again = dir.path().join("again.mcap");
+        join(&segments[1..2], &again).unwrap();
+        assert!(std::fs::read(&again).unwrap() == std::fs::read(&segments[1]).unwrap());
+        join(&segments, &segments[0]).unwrap();
+        assert!(std::fs::read(&segments[0]).unwrap() == std::fs::read(&single).unwrap());
+    }
+
+    #[test]
+    fn join_rejects_foreign_channels() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("foreign.mcap");
+        let mut w = Writer::new(BufWriter::new(File::create(&path).unwrap())).unwrap();
+        let c = w.add_channel(0, "/other", "json", &BTreeMap::new()).unwrap();
+        let header = MessageHeader { channel_id: c, sequence: 0, log_time: 1, publish_time: 1 };
+        w.write_to_known_channel(&header, b"{}").unwrap();
+        w.finish().unwrap();
+        drop(w);
+        // read_all takes any JSON channel...
+        assert_eq!(read_all(&path).unwrap()[0].topic, "/other");
+        // ...join only this module's.
+        let err = join(&[path.clone()], &dir.path().join("out.mcap")).unwrap_err();
+        assert!(matches!(err, TelemetryError::Format { .. }), "{err}");
+        assert!(err.to_string().contains("foreign.mcap"), "{err}");
+    }
+
+    #[test]
+    fn damaged_files_are_errors_naming_the_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("seg.mcap");
+        write(&path, &calls(5));
+        let mut bytes = std::fs::read(&path).unwrap();
+        let missing = dir.path().join("missing.mcap");
+        let err = read_all(&missing).unwrap_err();
+        assert!(matches!(err, TelemetryError::Io { .. }) && err.to_string().contains("missing.mcap"));
+        // Truncated (a segment cut off by a crash).
+        let cut = dir.path().join("cut.mcap");
+        std::fs::write(&cut, &bytes[..bytes.len() - 20]).unwrap();
+        let err = read_all(&cut).unwrap_err();
+        assert!(err.to_string().contains("cut.mcap"), "{err}");
+        // A flipped bit in the summary (a schema name) fails the summary CRC, and one in the
+        // data section (the first chunk) fails the chunk CRC.
+        let footer = mcap::read::footer(&bytes).unwrap();
+        for at in [footer.summary_start as usize + 20, 200] {
+            bytes[at] ^= 1;
+            let flipped = dir.path().join("flipped.mcap");
+            std::fs::write(&flipped, &bytes).unwrap();
+            let err = read_all(&flipped).unwrap_err();
+            assert!(matches!(err, TelemetryError::Mcap { .. }), "{err}");
+            assert!(err.to_string().contains("flipped.mcap"), "{err}");
+            assert!(err.to_string().contains("CRC"), "{err}");
+            bytes[at] ^= 1;
+        }
+    }
+
+    #[test]
+    fn json_numbers_read_back_exactly() {
+        // Awkward doubles (17 significant digits, subnormal, huge), as serde_json writes them.
+        let mut xs = vec![
+            1.7530000000000001,
+            0.1 + 0.2,
+            -0.0,
+            5e-324,
+            2.2250738585072014e-308,
+            1.7976931348623157e308,
+            123456789.12345679,
+            -0.4999999999998863,
+        ];
+        let mut x = 0.123_f64;
+        for _ in 0..2000 {
+            x = (x * 3.9 * (1.0 - x)).abs();
+            xs.push(x * 1e3);
+            xs.push(-x / 7.0);
+        }
+        for x in xs {
+            let text = serde_json::to_vec(&serde_json::json!({ "x": x, "v": [x] })).unwrap();
+            let v = parse_json(&text).unwrap();
+            assert_eq!(v["x"].as_f64().unwrap().to_bits(), x.to_bits(), "{x}");
+            assert_eq!(v["v"][0].as_f64().unwrap().to_bits(), x.to_bits(), "{x}");
+        }
+    }
+
+    #[test]
+    fn json_parser_agrees_with_serde_json() {
+        let texts = [
+            r#"{"a": [1, -2, 18446744073709551615, -9223372036854775808, 18446744073709551616]}"#,
+            r#"{"s": "tab\tquote\" slash\/ \\ \u00e9 \ud83d\ude00 \b\f\n\r", "t": true}"#,
+            r#" [ null , false , {} , [] , 0 , -0 , 1E2 , 1e-2 , 0.5 ] "#,
+            r#"{"dup": 1, "dup": 2, "nested": {"deep": [[[{"x": "é"}]]]}}"#,
+        ];
+        for t in texts {
+            let ours = parse_json(t.as_bytes()).unwrap();
+            let theirs: serde_json::Value = serde_json::from_str(t).unwrap();
+            assert_eq!(ours, theirs, "{t}");
+        }
+        for bad in ["", "{", "[1,]", "{\"a\" 1}", "01", "1.", "\"\\ud800\"", "1 2", "1e999", "nul"] {
+            assert!(parse_json(bad.as_bytes()).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn start_time_maps_to_a_valid_log_time() {
+        assert_eq!(log_time(-0.5), Some(999_500_000_000));
+        assert_eq!(log_time(0.0), Some(1_000_000_000_000));
+        assert_eq!(log_time(-1000.0), Some(0));
+        assert_eq!(log_time(1.25e-9 - 0.5), Some(999_500_000_001));
+        assert_eq!(sim_time(999_500_000_000), -0.5);
+        for t in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, -1000.1, 1e11] {
+            assert_eq!(log_time(t), None, "{t}");
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("seg.mcap");
+        let mut w = TelemetryWriter::create(&path).unwrap();
+        w.energy(&EnergyMsg { t: -0.5, ..Default::default() }).unwrap();
+        let err = w.tg_center(&TgMsg { t: f64::NAN, ..Default::default() }).unwrap_err();
+        assert!(matches!(err, TelemetryError::Time { topic: "/tg_center", .. }), "{err}");
+        w.finish().unwrap();
+        let got = read_all(&path).unwrap();
+        assert_eq!(got.len(), 1);
+        assert_eq!(got[0].log_time, 999_500_000_000);
+        assert_eq!(got[0].json["t"], -0.5);
+    }
+
+    #[test]
+    fn empty_segment_is_valid() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("empty.mcap");
+        TelemetryWriter::create(&path).unwrap().finish().unwrap();
+        assert!(read_all(&path).unwrap().is_empty());
+        let joined = dir.path().join("joined.mcap");
+        join(&[], &joined).unwrap();
+        assert!(std::fs::read(&joined).unwrap() == std::fs::read(&path).unwrap());
+    }
+
+    fn has_ref(v: &serde_json::Value) -> bool {
+        match v {
+            serde_json::Value::Object(m) => m.contains_key("$ref") || m.values().any(has_ref),
+            serde_json::Value::Array(a) => a.iter().any(has_ref),
+            _ => false,
+        }
+    }
+
+    #[test]
+    fn schemas_describe_the_messages() {
+        let defaults = [
+            serde_json::to_value(EnergyMsg::default()).unwrap(),
+            serde_json::to_value(GrainsMsg::default()).unwrap(),
+            serde_json::to_value(TgMsg::default()).unwrap(),
+            serde_json::to_value(CheckpointMsg::default()).unwrap(),
+        ];
+        let list = schemas();
+        assert_eq!(list.len(), defaults.len());
+        for ((name, text), instance) in list.iter().zip(&defaults) {
+            let schema: serde_json::Value = serde_json::from_str(text).unwrap();
+            assert!(!has_ref(&schema), "{name} has a $ref");
+            assert_eq!(
+                schema["$schema"], "https://json-schema.org/draft/2020-12/schema",
+                "{name}"
+            );
+            assert_eq!(schema["type"], "object", "{name}");
+            assert_eq!(
+                schema["title"].as_str(),
+                name.strip_prefix("granjet."),
+                "{name}"
+            );
+            let props = schema["properties"].as_object().expect("properties");
+            let required: BTreeSet<&str> = schema["required"]
+                .as_array()
+                .expect("required")
+                .iter()
+                .map(|v| v.as_str().unwrap())
+                .collect();
+            let fields = instance.as_object().unwrap();
+            let keys: BTreeSet<&str> = fields.keys().map(String::as_str).collect();
+            assert_eq!(props.keys().map(String::as_str).collect::<BTreeSet<_>>(), keys, "{name}");
+            assert_eq!(required, keys, "{name}");
+            for (field, value) in fields {
+                let p = &props[field];
+                assert!(p["description"].as_str().is_some_and(|d| !d.is_empty()), "{name}.{field}");
+                let want = match value {
+                    serde_json::Value::Number(n) if n.is_u64() => "integer",
+                    serde_json::Value::Number(_) => "number",
+                    serde_json::Value::String(_) => "string",
+                    other => panic!("{name}.{field}: unexpected {other}"),
+                };
+                assert_eq!(p["type"], want, "{name}.{field}");
+            }
+        }
+    }
+
+    #[test]
+    fn writer_is_send() {
+        fn send<T: Send>() {}
+        send::<TelemetryWriter>();
+    }
+}
