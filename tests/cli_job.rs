@@ -8,6 +8,21 @@ fn granjet() -> Command {
     Command::new(env!("CARGO_BIN_EXE_granjet"))
 }
 
+/// Write `text` as `dir/name` and run `granjet job` on it with `--out dir/out`.
+fn run_job(dir: &Path, name: &str, text: &str) -> (std::process::Output, std::path::PathBuf) {
+    let job = dir.join(name);
+    std::fs::write(&job, text).unwrap();
+    let out = dir.join("out");
+    let o = granjet()
+        .arg("job")
+        .arg(&job)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    (o, out)
+}
+
 const SMALL: &str = r#"
 name = "tiny"
 seed = 3
@@ -41,17 +56,7 @@ fn attr_str(a: &hdf5::Attribute) -> String {
 #[test]
 fn job_writes_h5md_frames() {
     let dir = tempfile::tempdir().unwrap();
-    let job = dir.path().join("tiny.toml");
-    std::fs::write(&job, SMALL).unwrap();
-    let out = dir.path().join("out");
-    let o = granjet()
-        .arg("job")
-        .arg(&job)
-        .arg("--out")
-        .arg(&out)
-        .arg("--quiet")
-        .output()
-        .unwrap();
+    let (o, out) = run_job(dir.path(), "tiny.toml", SMALL);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 
     let f = hdf5::File::open(out.join("frames.h5")).unwrap();
@@ -173,45 +178,26 @@ fn job_writes_h5md_frames() {
 #[test]
 fn refused_job_writes_nothing() {
     let dir = tempfile::tempdir().unwrap();
-    let job = dir.path().join("bad.toml");
-    std::fs::write(&job, SMALL.replace("phi0 = 0.7", "phi0 = 1.7")).unwrap();
-    let out = dir.path().join("out");
-    let o = granjet()
-        .arg("job")
-        .arg(&job)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
+    let (o, out) = run_job(
+        dir.path(),
+        "bad.toml",
+        &SMALL.replace("phi0 = 0.7", "phi0 = 1.7"),
+    );
     assert!(!o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
         err.contains("bad.toml") && err.contains("scene.jet.phi0"),
         "{err}"
     );
-    assert!(
-        !Path::new(&out).exists(),
-        "nothing may be written for a refused job"
-    );
+    assert!(!out.exists(), "nothing may be written for a refused job");
 }
 
 #[test]
 fn unhealthy_job_stops_with_a_clear_error() {
-    // A soft material at a large step: grains overlap beyond the bound.
+    // A very soft material: grains arriving at u0 overlap far beyond the bound.
     let dir = tempfile::tempdir().unwrap();
-    let job = dir.path().join("soft.toml");
-    let text = SMALL
-        .replace("tc = 0.1\ne = 0.75", "kn = 2.0\neta_n = 0.01")
-        .replace("[run]", "[integrator]\ndt_over_tc = 0.02\n[run]");
-    std::fs::write(&job, text).unwrap();
-    let out = dir.path().join("out");
-    let o = granjet()
-        .arg("job")
-        .arg(&job)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
+    let text = SMALL.replace("tc = 0.1\ne = 0.75", "kn = 2.0\neta_n = 0.01");
+    let (o, _) = run_job(dir.path(), "soft.toml", &text);
     assert!(!o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
@@ -234,19 +220,11 @@ fn growing_energy_stops_a_dissipative_job() {
         ),
     )
     .unwrap();
-    let job = dir.path().join("j.toml");
-    std::fs::write(
-        &job,
+    let (o, _) = run_job(
+        dir.path(),
+        "j.toml",
         "[scene.grains]\nfile = \"g.jsonl\"\n[material]\ntc = 0.1\ne = 0.75\n[run]\nt_end = 10.0\n[health]\ncheck_interval = 0.02\n",
-    )
-    .unwrap();
-    let o = granjet()
-        .arg("job")
-        .arg(&job)
-        .arg("--out")
-        .arg(dir.path().join("out"))
-        .output()
-        .unwrap();
+    );
     assert!(!o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
