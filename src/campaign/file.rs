@@ -82,13 +82,13 @@ pub struct JetTemplate {
     /// Jet grains kept, `N`.
     #[serde(default = "default_grains")]
     pub grains: usize,
-    /// Jet half-width [d].
+    /// Jet half-width (d).
     #[serde(default = "default_r_jet")]
     pub r_jet: Real,
-    /// Target half-width [d]; default `2.2 R_jet`.
+    /// Target half-width (d); default `2.2 R_jet`.
     #[serde(default)]
     pub r_tar: Option<Real>,
-    /// Lattice spacing [d].
+    /// Lattice spacing (d).
     #[serde(default = "default_spacing")]
     pub spacing: Real,
     /// Exit box; default from the jet's length.

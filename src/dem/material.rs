@@ -12,9 +12,9 @@ pub const REFERENCE_REDUCED_MASS: Real = 0.5;
 /// Fully resolved contact coefficients of a scene (all in reduced units).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Material {
-    /// Normal spring stiffness `kn` [m u0²/d²].
+    /// Normal spring stiffness `kn` (m u0²/d²).
     pub kn: Real,
-    /// Normal dashpot coefficient `ηn` [m u0/d].
+    /// Normal dashpot coefficient `ηn` (m u0/d).
     pub eta_n: Real,
     /// Tangential spring stiffness `kt` (model: `0.2 kn`).
     pub kt: Real,

@@ -29,7 +29,7 @@ pub struct JobSummary {
     pub frames_written: usize,
     /// Sum over steps of the grains present.
     pub grain_steps: u64,
-    /// Wall time of the stepping and writing [s] (not part of any product).
+    /// Wall time of the stepping and writing (s) (not part of any product).
     pub wall_seconds: f64,
     /// Largest overlap of the run.
     pub max_overlap: OverlapRecord,

@@ -84,29 +84,29 @@ pub struct PlaneLine {
 pub struct GrainLine {
     /// Unique id (written to frames).
     pub id: u64,
-    /// Centre x [d].
+    /// Centre x (d).
     pub x: Real,
-    /// Centre y [d].
+    /// Centre y (d).
     pub y: Real,
-    /// Velocity x [u0].
+    /// Velocity x (u0).
     #[serde(default)]
     pub vx: Real,
-    /// Velocity y [u0].
+    /// Velocity y (u0).
     #[serde(default)]
     pub vy: Real,
-    /// Angular velocity [u0/d] (jet grains only).
+    /// Angular velocity (u0/d) (jet grains only).
     #[serde(default)]
     pub omega: Real,
-    /// Diameter [d].
+    /// Diameter (d).
     pub diameter: Real,
-    /// Mass [m].
+    /// Mass (m).
     pub mass: Real,
     /// `jet`, `wall` or `fixed`.
     pub kind: Kind,
     /// Species index written to frames; default 0.
     #[serde(default)]
     pub species: u8,
-    /// Constant body force [m u0²/d]; default none.
+    /// Constant body force (m u0²/d); default none.
     #[serde(default)]
     pub body_force: Option<[Real; 2]>,
 }

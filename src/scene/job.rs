@@ -72,13 +72,13 @@ pub struct JetSpec {
     /// Number of jet grains `N` kept.
     #[serde(default = "default_grains")]
     pub grains: usize,
-    /// Jet half-width `R_jet` [d].
+    /// Jet half-width `R_jet` (d).
     #[serde(default = "default_r_jet")]
     pub r_jet: Real,
-    /// Target half-width `R_tar` [d]; default `2.2 R_jet`.
+    /// Target half-width `R_tar` (d); default `2.2 R_jet`.
     #[serde(default)]
     pub r_tar: Option<Real>,
-    /// Lattice spacing [d].
+    /// Lattice spacing (d).
     #[serde(default = "default_spacing")]
     pub spacing: Real,
     /// Exit box; default `x < −20`, `|y| > 80`, `x >` back row `+ 5`.
@@ -151,13 +151,13 @@ pub struct GrainListSpec {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct MaterialSpec {
-    /// Normal stiffness `kn` [m u0²/d²] (with `eta_n`).
+    /// Normal stiffness `kn` (m u0²/d²) (with `eta_n`).
     #[serde(default)]
     pub kn: Option<Real>,
-    /// Normal dashpot `ηn` [m u0/d] (with `kn`).
+    /// Normal dashpot `ηn` (m u0/d) (with `kn`).
     #[serde(default)]
     pub eta_n: Option<Real>,
-    /// Binary-collision time `tc` [d/u0] of two unit-mass grains (with `e`).
+    /// Binary-collision time `tc` (d/u0) of two unit-mass grains (with `e`).
     #[serde(default)]
     pub tc: Option<Real>,
     /// Normal restitution `e` (with `tc`).
@@ -185,7 +185,7 @@ fn default_eta_t_ratio() -> Real {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct WallSpec {
-    /// Tether and bond stiffness `kw` [m u0²/d²].
+    /// Tether and bond stiffness `kw` (m u0²/d²).
     #[serde(default = "default_kw")]
     pub kw: Real,
     /// Tether and bond dashpot as a multiple of `ηn`.
@@ -219,7 +219,7 @@ pub struct IntegratorSpec {
     /// `Δt/tc`.
     #[serde(default = "default_dt_ratio")]
     pub dt_over_tc: Real,
-    /// Neighbour-list skin [d]. Below the lattice gap (0.1 d) the free jet has no listed pairs.
+    /// Neighbour-list skin (d). Below the lattice gap (0.1 d) the free jet has no listed pairs.
     #[serde(default = "default_skin")]
     pub skin: Real,
 }
@@ -248,7 +248,7 @@ impl Default for IntegratorSpec {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct RunSpec {
-    /// End time [d/u0] (for the jet: after the impact, `t = 0`).
+    /// End time (d/u0) (for the jet: after the impact, `t = 0`).
     #[serde(default = "default_t_end")]
     pub t_end: Real,
 }
@@ -279,7 +279,7 @@ pub enum PrecisionSpec {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct OutputSpec {
-    /// Time between frames [d/u0]; frames at `t = 0, Δ, 2Δ, …` and at the start.
+    /// Time between frames (d/u0); frames at `t = 0, Δ, 2Δ, …` and at the start.
     #[serde(default = "default_frame_interval")]
     pub frame_interval: Real,
     /// Precision of positions and velocities.
@@ -321,7 +321,7 @@ pub struct HealthSpec {
     /// carried away) over its initial value, in a dissipative scene.
     #[serde(default = "default_energy_growth")]
     pub energy_growth: Real,
-    /// Time between energy checks [d/u0].
+    /// Time between energy checks (d/u0).
     #[serde(default = "default_check_interval")]
     pub check_interval: Real,
 }

@@ -534,7 +534,7 @@ impl H5mdWriter {
         Ok(())
     }
 
-    /// Write a table under `/observables/<name>` as a 2-D f64 dataset [rows, columns] with a
+    /// Write a table under `/observables/<name>` as a 2-D f64 dataset (rows, columns) with a
     /// string-array attribute "columns".
     ///
     /// The columns are a fixed-length string array; a table with rows is chunked and

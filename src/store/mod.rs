@@ -1,1 +1,2 @@
 pub mod h5md;
+pub mod checkpoint;
