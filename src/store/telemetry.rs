@@ -141,7 +141,7 @@ pub enum TelemetryError {
 /// The parts of the mechanical energy at one step (topic `/energy`), in `m u0²`.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct EnergyMsg {
-    /// Simulated time [d/u0].
+    /// Simulated time (d/u0).
     pub t: f64,
     /// Steps taken since the start of the run.
     pub step: u64,
@@ -169,7 +169,7 @@ pub struct EnergyMsg {
 /// Grain and contact counts and the overlap indicator at one step (topic `/grains`).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct GrainsMsg {
-    /// Simulated time [d/u0].
+    /// Simulated time (d/u0).
     pub t: f64,
     /// Steps taken since the start of the run.
     pub step: u64,
@@ -186,11 +186,11 @@ pub struct GrainsMsg {
 /// Granular temperature in the (a)-layer centre bin at one step (topic `/tg_center`).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct TgMsg {
-    /// Simulated time [d/u0].
+    /// Simulated time (d/u0).
     pub t: f64,
     /// Steps taken since the start of the run.
     pub step: u64,
-    /// Granular temperature [u0²].
+    /// Granular temperature (u0²).
     pub tg: f64,
     /// Grain samples averaged into `tg`.
     pub samples: u64,
@@ -199,7 +199,7 @@ pub struct TgMsg {
 /// A checkpoint was written at this step (topic `/checkpoint`).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct CheckpointMsg {
-    /// Simulated time [d/u0].
+    /// Simulated time (d/u0).
     pub t: f64,
     /// Steps taken since the start of the run.
     pub step: u64,
@@ -387,7 +387,10 @@ impl TelemetryWriter {
         publish_time: u64,
         data: &[u8],
     ) -> Result<(), TelemetryError> {
-        let writer = self.writer.as_mut().expect("the writer is present until finish");
+        let writer = self
+            .writer
+            .as_mut()
+            .expect("the writer is present until finish");
         let header = MessageHeader {
             channel_id: self.channels[k],
             sequence: self.sequence[k],
@@ -403,7 +406,10 @@ impl TelemetryWriter {
 
     /// Finish the file (summary, footer), flush and fsync it.
     pub fn finish(mut self) -> Result<(), TelemetryError> {
-        let writer = self.writer.take().expect("the writer is present until finish");
+        let writer = self
+            .writer
+            .take()
+            .expect("the writer is present until finish");
         let file = complete(&self.path, writer)?;
         file.sync_all().map_err(io_err(&self.path))
     }
@@ -452,7 +458,8 @@ fn canonical_summary(path: &Path, file: &mut File) -> Result<(), TelemetryError>
     }
     let footer_at = len - magic - FOOTER_RECORD;
     let mut footer = [0u8; FOOTER_RECORD as usize];
-    file.seek(SeekFrom::Start(footer_at)).map_err(io_err(path))?;
+    file.seek(SeekFrom::Start(footer_at))
+        .map_err(io_err(path))?;
     file.read_exact(&mut footer).map_err(io_err(path))?;
     if footer[0] != op::FOOTER || u64_at(&footer, 1) != FOOTER_RECORD - 9 {
         return Err(bad("no footer record before the end magic"));
@@ -502,7 +509,9 @@ fn canonical_summary(path: &Path, file: &mut File) -> Result<(), TelemetryError>
             if run.iter().any(|(_, r)| r.len() < 9 + 2) {
                 return Err(bad("schema or channel record without an id"));
             }
-            run.sort_by_key(|(_, r)| u16::from_le_bytes([summary[r.start + 9], summary[r.start + 10]]));
+            run.sort_by_key(|(_, r)| {
+                u16::from_le_bytes([summary[r.start + 9], summary[r.start + 10]])
+            });
         }
         for (_, r) in run {
             sorted.extend_from_slice(&summary[r]);
@@ -540,7 +549,7 @@ fn crc32(parts: &[&[u8]]) -> u32 {
 pub struct Record {
     /// The channel's topic.
     pub topic: String,
-    /// MCAP log time [ns] (see [`log_time`]).
+    /// MCAP log time (ns) (see [`log_time`]).
     pub log_time: u64,
     /// The message, parsed.
     pub json: serde_json::Value,
@@ -1068,10 +1077,21 @@ mod tests {
         // Back to the structs, bit for bit.
         for (c, r) in calls.iter().zip(&got) {
             match c {
-                Call::E(m) => assert_eq!(&serde_json::from_value::<EnergyMsg>(r.json.clone()).unwrap(), m),
-                Call::G(m) => assert_eq!(&serde_json::from_value::<GrainsMsg>(r.json.clone()).unwrap(), m),
-                Call::T(m) => assert_eq!(&serde_json::from_value::<TgMsg>(r.json.clone()).unwrap(), m),
-                Call::C(m) => assert_eq!(&serde_json::from_value::<CheckpointMsg>(r.json.clone()).unwrap(), m),
+                Call::E(m) => assert_eq!(
+                    &serde_json::from_value::<EnergyMsg>(r.json.clone()).unwrap(),
+                    m
+                ),
+                Call::G(m) => assert_eq!(
+                    &serde_json::from_value::<GrainsMsg>(r.json.clone()).unwrap(),
+                    m
+                ),
+                Call::T(m) => {
+                    assert_eq!(&serde_json::from_value::<TgMsg>(r.json.clone()).unwrap(), m)
+                }
+                Call::C(m) => assert_eq!(
+                    &serde_json::from_value::<CheckpointMsg>(r.json.clone()).unwrap(),
+                    m
+                ),
             }
         }
     }
@@ -1081,10 +1101,19 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("seg.mcap");
         let mut w = TelemetryWriter::create(&path).unwrap();
-        let g = |t: f64, step: u64| GrainsMsg { t, step, ..Default::default() };
+        let g = |t: f64, step: u64| GrainsMsg {
+            t,
+            step,
+            ..Default::default()
+        };
         w.grains(&g(1.0, 3)).unwrap();
         w.grains(&g(0.0, 1)).unwrap();
-        w.tg_center(&TgMsg { t: 0.0, step: 2, ..Default::default() }).unwrap();
+        w.tg_center(&TgMsg {
+            t: 0.0,
+            step: 2,
+            ..Default::default()
+        })
+        .unwrap();
         w.finish().unwrap();
         let got: Vec<_> = read_all(&path)
             .unwrap()
@@ -1166,7 +1195,8 @@ mod tests {
     #[test]
     fn join_equals_single_file() {
         let dir = tempfile::tempdir().unwrap();
-        let calls = calls(30);
+        // Enough messages for several chunks, so the joined file chunks them afresh.
+        let calls = calls(3000);
         // Segments split right after checkpoint messages, as a job writes them.
         let cuts: Vec<usize> = calls
             .iter()
@@ -1174,7 +1204,7 @@ mod tests {
             .filter(|(_, c)| matches!(c, Call::C(_)))
             .map(|(i, _)| i + 1)
             .collect();
-        let (a, b) = (cuts[1], cuts[3]);
+        let (a, b) = (cuts[1], cuts[300]);
         let parts = [&calls[..a], &calls[a..b], &calls[b..]];
         let segments: Vec<PathBuf> = parts
             .iter()
@@ -1191,7 +1221,14 @@ mod tests {
         join(&segments, &joined).unwrap();
         assert_eq!(read_all(&joined).unwrap(), read_all(&single).unwrap());
         assert_eq!(read_all(&joined).unwrap(), expected(&calls));
-        assert!(std::fs::read(&joined).unwrap() == std::fs::read(&single).unwrap());
+        let bytes = std::fs::read(&joined).unwrap();
+        assert!(bytes == std::fs::read(&single).unwrap());
+        let chunks = mcap::Summary::read(&bytes)
+            .unwrap()
+            .unwrap()
+            .chunk_indexes
+            .len();
+        assert!(chunks >= 3, "{chunks} chunks");
         // Joining one segment reproduces it; joining in place works.
         let again = dir.path().join("again.mcap");
         join(&segments[1..2], &again).unwrap();
@@ -1205,8 +1242,15 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("foreign.mcap");
         let mut w = Writer::new(BufWriter::new(File::create(&path).unwrap())).unwrap();
-        let c = w.add_channel(0, "/other", "json", &BTreeMap::new()).unwrap();
-        let header = MessageHeader { channel_id: c, sequence: 0, log_time: 1, publish_time: 1 };
+        let c = w
+            .add_channel(0, "/other", "json", &BTreeMap::new())
+            .unwrap();
+        let header = MessageHeader {
+            channel_id: c,
+            sequence: 0,
+            log_time: 1,
+            publish_time: 1,
+        };
         w.write_to_known_channel(&header, b"{}").unwrap();
         w.finish().unwrap();
         drop(w);
@@ -1226,7 +1270,9 @@ mod tests {
         let mut bytes = std::fs::read(&path).unwrap();
         let missing = dir.path().join("missing.mcap");
         let err = read_all(&missing).unwrap_err();
-        assert!(matches!(err, TelemetryError::Io { .. }) && err.to_string().contains("missing.mcap"));
+        assert!(
+            matches!(err, TelemetryError::Io { .. }) && err.to_string().contains("missing.mcap")
+        );
         // Truncated (a segment cut off by a crash).
         let cut = dir.path().join("cut.mcap");
         std::fs::write(&cut, &bytes[..bytes.len() - 20]).unwrap();
@@ -1287,7 +1333,18 @@ mod tests {
             let theirs: serde_json::Value = serde_json::from_str(t).unwrap();
             assert_eq!(ours, theirs, "{t}");
         }
-        for bad in ["", "{", "[1,]", "{\"a\" 1}", "01", "1.", "\"\\ud800\"", "1 2", "1e999", "nul"] {
+        for bad in [
+            "",
+            "{",
+            "[1,]",
+            "{\"a\" 1}",
+            "01",
+            "1.",
+            "\"\\ud800\"",
+            "1 2",
+            "1e999",
+            "nul",
+        ] {
             assert!(parse_json(bad.as_bytes()).is_err(), "{bad}");
         }
     }
@@ -1305,9 +1362,27 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("seg.mcap");
         let mut w = TelemetryWriter::create(&path).unwrap();
-        w.energy(&EnergyMsg { t: -0.5, ..Default::default() }).unwrap();
-        let err = w.tg_center(&TgMsg { t: f64::NAN, ..Default::default() }).unwrap_err();
-        assert!(matches!(err, TelemetryError::Time { topic: "/tg_center", .. }), "{err}");
+        w.energy(&EnergyMsg {
+            t: -0.5,
+            ..Default::default()
+        })
+        .unwrap();
+        let err = w
+            .tg_center(&TgMsg {
+                t: f64::NAN,
+                ..Default::default()
+            })
+            .unwrap_err();
+        assert!(
+            matches!(
+                err,
+                TelemetryError::Time {
+                    topic: "/tg_center",
+                    ..
+                }
+            ),
+            "{err}"
+        );
         w.finish().unwrap();
         let got = read_all(&path).unwrap();
         assert_eq!(got.len(), 1);
@@ -1366,11 +1441,18 @@ mod tests {
                 .collect();
             let fields = instance.as_object().unwrap();
             let keys: BTreeSet<&str> = fields.keys().map(String::as_str).collect();
-            assert_eq!(props.keys().map(String::as_str).collect::<BTreeSet<_>>(), keys, "{name}");
+            assert_eq!(
+                props.keys().map(String::as_str).collect::<BTreeSet<_>>(),
+                keys,
+                "{name}"
+            );
             assert_eq!(required, keys, "{name}");
             for (field, value) in fields {
                 let p = &props[field];
-                assert!(p["description"].as_str().is_some_and(|d| !d.is_empty()), "{name}.{field}");
+                assert!(
+                    p["description"].as_str().is_some_and(|d| !d.is_empty()),
+                    "{name}.{field}"
+                );
                 let want = match value {
                     serde_json::Value::Number(n) if n.is_u64() => "integer",
                     serde_json::Value::Number(_) => "number",
