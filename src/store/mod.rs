@@ -1,2 +1,2 @@
-pub mod h5md;
 pub mod checkpoint;
+pub mod h5md;
