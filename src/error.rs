@@ -27,6 +27,15 @@ pub enum Error {
     /// The HDF5 frame writer failed.
     #[error(transparent)]
     Frames(#[from] crate::store::h5md::H5mdError),
+    /// Stopped by a signal after checkpointing; the message says how to resume.
+    #[error("interrupted: {0}")]
+    Interrupted(String),
+    /// A checkpoint could not be written or read.
+    #[error("checkpoint: {0}")]
+    Checkpoint(String),
+    /// Telemetry could not be written.
+    #[error("telemetry: {0}")]
+    Telemetry(String),
     /// The simulation left the bounds of numerical health; nothing after it was written.
     #[error("numerical health: at step {step} (t = {time:.4}), {quantity} = {value:.6e} exceeds its bound {bound:.6e}; grains {grains:?}. {hint}")]
     Health {

@@ -18,11 +18,20 @@ pub struct JobArgs {
 
 /// Run it.
 pub fn run(a: JobArgs) -> granjet::error::Result<()> {
-    let s = granjet::engine::job::run_job(
+    let o = granjet::engine::job::run_job(
         &a.job,
         &a.out,
         granjet::engine::job::RunOptions { quiet: a.quiet },
     )?;
-    println!("{}", s.frames.display());
-    Ok(())
+    match o {
+        granjet::engine::run::Outcome::Interrupted { step } => Err(granjet::error::Error::Interrupted(format!(
+            "the job stopped at step {step} after writing a checkpoint; run `granjet job {} --out {}` again to resume",
+            a.job.display(),
+            a.out.display()
+        ))),
+        granjet::engine::run::Outcome::Done(_) => {
+            println!("{}", a.out.join("frames.h5").display());
+            Ok(())
+        }
+    }
 }

@@ -1,14 +1,15 @@
 //! One job from start to finish: build the scene, step it with health
 //! checks, stream frames to HDF5 through the writer thread, report.
 
-use crate::dem::system::{OverlapRecord, System};
+use crate::dem::system::System;
+use crate::engine::run::{run_in_dir, Outcome, RunContext};
 use crate::error::{Error, Result};
 use crate::math::Real;
 use crate::scene::build::Scene;
 use crate::scene::job::{JobSpec, PrecisionSpec, SceneSpec};
-use crate::store::h5md::{FileMeta, Frame, FrameSink, GroupFrame, GroupLayout, Precision, Table};
+use crate::store::h5md::{FileMeta, Frame, GroupFrame, GroupLayout, Precision, Table};
 use indicatif::{ProgressBar, ProgressStyle};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Instant;
 
 /// How a job reports while it runs.
@@ -16,27 +17,6 @@ use std::time::Instant;
 pub struct RunOptions {
     /// No progress bar and no summary lines.
     pub quiet: bool,
-}
-
-/// What a finished job reports.
-#[derive(Clone, Debug)]
-pub struct JobSummary {
-    /// The frames file.
-    pub frames: PathBuf,
-    /// Steps taken.
-    pub steps: u64,
-    /// Frames written.
-    pub frames_written: usize,
-    /// Sum over steps of the grains present.
-    pub grain_steps: u64,
-    /// Wall time of the stepping and writing (s) (not part of any product).
-    pub wall_seconds: f64,
-    /// Largest overlap of the run.
-    pub max_overlap: OverlapRecord,
-    /// Grains deleted at the exits.
-    pub exits: usize,
-    /// Grains left at the end.
-    pub grains_left: usize,
 }
 
 /// Where frames fall: step 0 and the steps nearest to `t = 0, Δ, 2Δ, …`.
@@ -72,27 +52,85 @@ pub fn material_line(spec: &JobSpec) -> String {
     )
 }
 
-/// Run the job of `job_path`, writing `out/frames.h5`. Nothing is written if
-/// the job file is refused.
-pub fn run_job(job_path: &Path, out: &Path, opts: RunOptions) -> Result<JobSummary> {
+/// Run the job of `job_path` in `out` (resuming from a checkpoint there if
+/// one exists), writing `out/frames.h5` and `out/telemetry.mcap`. Nothing is
+/// written if the job file is refused.
+pub fn run_job(job_path: &Path, out: &Path, opts: RunOptions) -> Result<Outcome> {
     let spec = JobSpec::load(job_path)?;
     let scene = Scene::build(&spec, job_path)?;
-    run_scene(&spec, scene, out, opts)
-}
-
-/// Run a built scene.
-pub fn run_scene(
-    spec: &JobSpec,
-    mut scene: Scene,
-    out: &Path,
-    opts: RunOptions,
-) -> Result<JobSummary> {
     let say = |s: String| {
         if !opts.quiet {
             eprintln!("{s}");
         }
     };
-    let sys = &mut scene.system;
+    describe(&spec, &scene, &say);
+    std::fs::create_dir_all(out).map_err(Error::io(out))?;
+    let steps = scene.steps;
+    let bar = if opts.quiet {
+        ProgressBar::hidden()
+    } else {
+        let b = ProgressBar::new(steps);
+        b.set_style(
+            ProgressStyle::with_template(
+                "{spinner} [{elapsed_precise}] {wide_bar} {msg} {per_sec} ETA {eta}",
+            )
+            .expect("valid template")
+            .progress_chars("=> "),
+        );
+        b
+    };
+    let dt = scene.system.dt;
+    let t0 = scene.system.t0;
+    let progress = |_: &str, step: u64, _: u64| {
+        bar.set_position(step);
+        bar.set_message(format!("t = {:.2}", t0 + step as Real * dt));
+    };
+    let stop = crate::engine::signals::install();
+    let id = crate::campaign::id::job_id(&spec);
+    let ctx = RunContext {
+        dir: out,
+        id: &id,
+        stop,
+        progress: &progress,
+    };
+    let started = Instant::now();
+    let outcome = run_in_dir(&spec, &scene, &ctx);
+    bar.finish_and_clear();
+    let outcome = outcome?;
+    let wall = started.elapsed().as_secs_f64();
+    match &outcome {
+        Outcome::Done(Some(r)) => {
+            let line = format!(
+                "done: {} steps in {:.2} s ({:.0} steps/s, {:.3e} grain-steps/s); {} frames; {} grains left the box, {} remain; largest overlap {:.3} % of the smaller diameter (grains {} and {}, step {})",
+                r.steps,
+                wall,
+                r.steps as f64 / wall,
+                r.grain_steps as f64 / wall,
+                r.frames,
+                r.exits,
+                r.grains_left,
+                100.0 * r.max_overlap.ratio,
+                label(&scene.labels, r.max_overlap.ids[0]),
+                label(&scene.labels, r.max_overlap.ids[1]),
+                r.max_overlap.step
+            );
+            crate::engine::run::log(out, &line);
+            say(line);
+        }
+        Outcome::Done(None) => say(format!(
+            "{} is already complete (DONE present)",
+            out.display()
+        )),
+        Outcome::Interrupted { step } => {
+            say(format!("interrupted: checkpoint written at step {step}"))
+        }
+    }
+    Ok(outcome)
+}
+
+/// Print what the job is: the material both ways, the step, the jet.
+fn describe(spec: &JobSpec, scene: &Scene, say: &dyn Fn(String)) {
+    let sys = &scene.system;
     say(material_line(spec));
     say(format!(
         "time step: dt = {:.6} d/u0 (dt/tc = {}), {} steps, t = {:.3} .. {}, integrator {:?}",
@@ -114,88 +152,6 @@ pub fn run_scene(
             ));
         }
     }
-
-    std::fs::create_dir_all(out).map_err(Error::io(out))?;
-    let frames_path = out.join("frames.h5");
-    let layouts = layouts(&scene);
-    let sink = FrameSink::spawn(frames_path.clone(), file_meta(spec, &scene), layouts)?;
-
-    let sys = &mut scene.system;
-    let steps = scene.steps;
-    let fsteps = frame_steps(sys.t0, sys.dt, spec.output.frame_interval, steps);
-    let check_every = ((spec.health.check_interval / sys.dt).round() as u64).max(1);
-    let dissipative = sys.material.eta_n > 0.0 || sys.material.mu_p > 0.0;
-    let e_ref = sys.energy().total() + sys.energy_exited;
-
-    let bar = if opts.quiet {
-        ProgressBar::hidden()
-    } else {
-        let b = ProgressBar::new(steps);
-        b.set_style(
-            ProgressStyle::with_template(
-                "{spinner} [{elapsed_precise}] {wide_bar} {msg} {per_sec} ETA {eta}",
-            )
-            .expect("valid template")
-            .progress_chars("=> "),
-        );
-        b
-    };
-    let started = Instant::now();
-    let mut grain_steps = 0u64;
-    let mut next_frame = 0usize;
-    let mut frames_written = 0usize;
-    let chunk_max = 1000u64.min(check_every);
-    loop {
-        if next_frame < fsteps.len() && fsteps[next_frame] == sys.step {
-            sink.send(frame(sys, &scene.groups, &scene.labels))?;
-            frames_written += 1;
-            next_frame += 1;
-        }
-        if sys.step >= steps {
-            break;
-        }
-        let mut target = (sys.step + chunk_max).min(steps);
-        if next_frame < fsteps.len() {
-            target = target.min(fsteps[next_frame]);
-        }
-        let next_check = (sys.step / check_every + 1) * check_every;
-        target = target.min(next_check);
-        let n = target - sys.step;
-        grain_steps += n * sys.grains.len() as u64;
-        sys.run(n);
-        health(spec, sys, dissipative && sys.step % check_every == 0, e_ref)?;
-        bar.set_position(sys.step);
-        bar.set_message(format!("t = {:.2}", sys.time()));
-    }
-    bar.finish_and_clear();
-    sink.send_table(exit_table(sys, &scene.labels))?;
-    sink.finish()?;
-    let wall = started.elapsed().as_secs_f64();
-    let summary = JobSummary {
-        frames: frames_path,
-        steps,
-        frames_written,
-        grain_steps,
-        wall_seconds: wall,
-        max_overlap: sys.monitor.max_overlap,
-        exits: sys.exits.len(),
-        grains_left: sys.grains.len(),
-    };
-    say(format!(
-        "done: {} steps in {:.2} s ({:.0} steps/s, {:.3e} grain-steps/s); {} frames; {} grains left the box, {} remain; largest overlap {:.3} % of the smaller diameter (grains {} and {}, step {})",
-        steps,
-        wall,
-        steps as f64 / wall,
-        grain_steps as f64 / wall,
-        frames_written,
-        summary.exits,
-        summary.grains_left,
-        100.0 * summary.max_overlap.ratio,
-        label(&scene.labels, summary.max_overlap.ids[0]),
-        label(&scene.labels, summary.max_overlap.ids[1]),
-        summary.max_overlap.step
-    ));
-    Ok(summary)
 }
 
 fn phi0_tilde(spec: &JobSpec) -> Real {
@@ -215,7 +171,12 @@ fn label(labels: &[i64], id: u32) -> String {
 
 /// The numerical-health checks after a chunk of steps; an error stops the
 /// job before anything of this state is written.
-fn health(spec: &JobSpec, sys: &mut System, check_energy: bool, e_ref: Real) -> Result<()> {
+pub(crate) fn health(
+    spec: &JobSpec,
+    sys: &mut System,
+    check_energy: bool,
+    e_ref: Real,
+) -> Result<()> {
     let hint = "lower integrator.dt_over_tc (0.02 is the source's) or stiffen the material";
     if let Some(step) = sys.monitor.non_finite_step {
         let g = &sys.grains;
@@ -264,7 +225,7 @@ fn health(spec: &JobSpec, sys: &mut System, check_energy: bool, e_ref: Real) -> 
     Ok(())
 }
 
-fn layouts(scene: &Scene) -> Vec<GroupLayout> {
+pub(crate) fn layouts(scene: &Scene) -> Vec<GroupLayout> {
     let fric = scene.system.frictional();
     scene
         .groups
@@ -292,7 +253,7 @@ fn layouts(scene: &Scene) -> Vec<GroupLayout> {
         .collect()
 }
 
-fn frame(sys: &System, groups: &[crate::scene::build::Group], labels: &[i64]) -> Frame {
+pub(crate) fn frame(sys: &System, groups: &[crate::scene::build::Group], labels: &[i64]) -> Frame {
     let g = &sys.grains;
     let n_ids = labels.len();
     // (group, slot) of each stable id.
@@ -334,7 +295,7 @@ fn frame(sys: &System, groups: &[crate::scene::build::Group], labels: &[i64]) ->
     }
 }
 
-fn exit_table(sys: &System, labels: &[i64]) -> Table {
+pub(crate) fn exit_table(sys: &System, labels: &[i64]) -> Table {
     Table {
         name: "exits".into(),
         columns: ["id", "time", "x", "y", "vx", "vy", "ejecta_angle"]
@@ -358,7 +319,7 @@ fn exit_table(sys: &System, labels: &[i64]) -> Table {
     }
 }
 
-fn file_meta(spec: &JobSpec, scene: &Scene) -> FileMeta {
+pub(crate) fn file_meta(spec: &JobSpec, scene: &Scene) -> FileMeta {
     let m = spec.material();
     let (tc, e) = m.tc_e();
     let mut p = serde_json::json!({

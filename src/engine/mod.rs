@@ -2,3 +2,5 @@
 
 pub mod cost;
 pub mod job;
+pub mod run;
+pub mod signals;

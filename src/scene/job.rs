@@ -288,6 +288,13 @@ pub struct OutputSpec {
     /// Deflate level 1–4.
     #[serde(default = "default_deflate")]
     pub deflate: u8,
+    /// Simulated time between checkpoints (d/u0); signals add one at once.
+    #[serde(default = "default_checkpoint_interval")]
+    pub checkpoint_interval: Real,
+}
+
+fn default_checkpoint_interval() -> Real {
+    20.0
 }
 
 fn default_frame_interval() -> Real {
@@ -306,6 +313,7 @@ impl Default for OutputSpec {
             frame_interval: default_frame_interval(),
             precision: default_precision(),
             deflate: default_deflate(),
+            checkpoint_interval: default_checkpoint_interval(),
         }
     }
 }
@@ -440,6 +448,10 @@ impl JobSpec {
             ));
         }
         fin_pos("output.frame_interval", self.output.frame_interval)?;
+        fin_pos(
+            "output.checkpoint_interval",
+            self.output.checkpoint_interval,
+        )?;
         if !(1..=4).contains(&self.output.deflate) {
             return Err(format!(
                 "field `output.deflate` = {} must be 1 to 4",

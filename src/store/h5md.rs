@@ -1241,6 +1241,69 @@ fn panic_message(payload: Option<Box<dyn std::any::Any + Send>>) -> String {
     }
 }
 
+/// Read back every frame of a file this module wrote, for the groups and
+/// extra elements of `layouts` (used to join segment files).
+pub fn read_frames(path: &Path, layouts: &[GroupLayout]) -> Result<Vec<Frame>, H5mdError> {
+    let h5 = |source: hdf5::Error| H5mdError::Hdf5 {
+        path: path.to_path_buf(),
+        source,
+    };
+    let file = hdf5::File::open(path).map_err(h5)?;
+    let mut frames: Vec<Frame> = Vec::new();
+    for (gi, l) in layouts.iter().enumerate() {
+        let base = format!("particles/{}", l.name);
+        let steps: Vec<i64> = file
+            .dataset(&format!("{base}/position/step"))
+            .and_then(|d| d.read_raw())
+            .map_err(h5)?;
+        let times: Vec<f64> = file
+            .dataset(&format!("{base}/position/time"))
+            .and_then(|d| d.read_raw())
+            .map_err(h5)?;
+        let read = |elem: &str| -> Result<Vec<f64>, H5mdError> {
+            file.dataset(&format!("{base}/{elem}/value"))
+                .and_then(|d| d.read_raw::<f64>())
+                .map_err(h5)
+        };
+        let ids: Vec<i64> = file
+            .dataset(&format!("{base}/id/value"))
+            .and_then(|d| d.read_raw())
+            .map_err(h5)?;
+        let pos = read("position")?;
+        let vel = read("velocity")?;
+        let extras: Vec<Vec<f64>> = l.extra.iter().map(|e| read(e)).collect::<Result<_, _>>()?;
+        let n = l.slots;
+        if gi == 0 {
+            frames = steps
+                .iter()
+                .zip(&times)
+                .map(|(&step, &time)| Frame {
+                    step,
+                    time,
+                    groups: Vec::with_capacity(layouts.len()),
+                })
+                .collect();
+        }
+        for (k, f) in frames.iter_mut().enumerate() {
+            let pair = |v: &[f64]| {
+                (0..n)
+                    .map(|s| [v[2 * (k * n + s)], v[2 * (k * n + s) + 1]])
+                    .collect()
+            };
+            f.groups.push(GroupFrame {
+                id: ids[k * n..(k + 1) * n].to_vec(),
+                position: pair(&pos),
+                velocity: pair(&vel),
+                extra: extras
+                    .iter()
+                    .map(|x| x[k * n..(k + 1) * n].to_vec())
+                    .collect(),
+            });
+        }
+    }
+    Ok(frames)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

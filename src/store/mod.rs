@@ -1,2 +1,3 @@
 pub mod checkpoint;
 pub mod h5md;
+pub mod telemetry;

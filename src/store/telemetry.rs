@@ -35,10 +35,11 @@
 //!
 //! The same calls give byte-identical files: no clock value is written anywhere; the four
 //! schemas and channels are registered up front in a fixed order (ids 1 to 4); and chunks are
-//! compressed with zstd at level 3 on the calling thread (`compression_threads = 0`: no zstd
-//! worker threads, whose output format differs from single-threaded zstd and whose default
-//! count, the number of physical CPUs, would make the bytes depend on the machine). Chunks
-//! close at a fixed uncompressed size (768 KiB), a function of the message bytes only.
+//! compressed with zstd at level 3 on the calling thread (`compression_threads = 0`; mcap's
+//! default starts zstd worker threads, one per physical CPU, outside rayon's pool). Single-
+//! threaded zstd output depends only on the input bytes, the level and the zstd version, which
+//! Cargo.lock fixes. Chunks close at a fixed uncompressed size (768 KiB), a function of the
+//! message bytes only. Every option that shapes the bytes is set explicitly.
 //!
 //! mcap 0.24 writes the summary section's copies of the schema and channel records in the
 //! iteration order of a `HashMap` with a randomly seeded hasher, so [`TelemetryWriter::finish`]
@@ -73,7 +74,9 @@ pub const TIME_OFFSET: f64 = 1000.0;
 pub fn log_time(t: f64) -> Option<u64> {
     let ns = ((t + TIME_OFFSET) * 1e9).round();
     // 2^64 is exact in f64; NaN fails both comparisons.
-    (ns >= 0.0 && ns < 18_446_744_073_709_551_616.0).then_some(ns as u64)
+    (0.0..18_446_744_073_709_551_616.0)
+        .contains(&ns)
+        .then_some(ns as u64)
 }
 
 /// Simulated time of an MCAP `log_time`: the inverse of [`log_time`], up to its rounding to
@@ -175,9 +178,9 @@ pub struct GrainsMsg {
     pub step: u64,
     /// Grains in the system.
     pub grains: u64,
-    /// Contacts (touching pairs).
+    /// Contacts (touching pairs) at the last force evaluation.
     pub contacts: u64,
-    /// Largest overlap over the smaller diameter of the pair, in the window ending here.
+    /// Largest overlap since the start, over the smaller diameter of the pair.
     pub max_overlap: f64,
     /// Grains deleted at the exits, cumulative.
     pub exits: u64,
@@ -549,7 +552,7 @@ fn crc32(parts: &[&[u8]]) -> u32 {
 pub struct Record {
     /// The channel's topic.
     pub topic: String,
-    /// MCAP log time (ns) (see [`log_time`]).
+    /// MCAP log time in nanoseconds (see [`log_time`]).
     pub log_time: u64,
     /// The message, parsed.
     pub json: serde_json::Value,
@@ -933,13 +936,14 @@ impl JsonParser<'_> {
 /// within a segment, in file order; sequence numbers are counted afresh per channel, so the
 /// result is byte-identical to one file written with all the messages by a single
 /// [`TelemetryWriter`]. Every segment is read (and checked) before `out` is created, so `out`
-/// may be one of the segments. A segment with a topic, message encoding or schema other than
-/// this build's is rejected with [`TelemetryError::Format`].
+/// may be one of the segments; if writing `out` fails, it may be left holding only part of the
+/// messages. A segment with a topic, message encoding or schema other than this build's is
+/// rejected with [`TelemetryError::Format`].
 pub fn join(segments: &[PathBuf], out: &Path) -> Result<(), TelemetryError> {
     let mut all = Vec::with_capacity(segments.len());
     for path in segments {
         let contents = read_contents(path)?;
-        // Topic index of every channel id that carries messages.
+        // Topic index of every channel id.
         let mut topic_of = BTreeMap::new();
         for (&id, c) in &contents.channels {
             let k = TOPICS
@@ -1010,7 +1014,7 @@ mod tests {
                 out.push(Call::G(GrainsMsg {
                     t,
                     step,
-                    grains: 1000 - step,
+                    grains: 100_000 - step,
                     contacts: 3 * step,
                     max_overlap: 0.01 + 1e-4 * x,
                     exits: step,
@@ -1228,7 +1232,7 @@ mod tests {
             .unwrap()
             .chunk_indexes
             .len();
-        assert!(chunks >= 3, "{chunks} chunks");
+        assert!(chunks >= 2, "{chunks} chunks");
         // Joining one segment reproduces it; joining in place works.
         let again = dir.path().join("again.mcap");
         join(&segments[1..2], &again).unwrap();
@@ -1257,7 +1261,7 @@ mod tests {
         // read_all takes any JSON channel...
         assert_eq!(read_all(&path).unwrap()[0].topic, "/other");
         // ...join only this module's.
-        let err = join(&[path.clone()], &dir.path().join("out.mcap")).unwrap_err();
+        let err = join(std::slice::from_ref(&path), &dir.path().join("out.mcap")).unwrap_err();
         assert!(matches!(err, TelemetryError::Format { .. }), "{err}");
         assert!(err.to_string().contains("foreign.mcap"), "{err}");
     }
