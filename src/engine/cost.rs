@@ -4,7 +4,7 @@ use crate::scene::job::{JobSpec, SceneSpec};
 
 /// Grain-steps per second of the reference scene on one core of the
 /// development machine (README, Performance): the rate estimates use.
-pub const GRAIN_STEPS_PER_SECOND: f64 = 4.8e7;
+pub const GRAIN_STEPS_PER_SECOND: f64 = 4.6e7;
 
 /// The size of a job.
 #[derive(Clone, Copy, Debug, PartialEq)]
