@@ -170,3 +170,18 @@ fn damaged_newest_checkpoint_falls_back_to_the_previous() {
         assert_same_products(&reference, &out);
     }
 }
+
+#[test]
+fn a_finished_directory_of_another_job_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let (_, reference) = reference(dir.path());
+    let other = dir.path().join("other.toml");
+    std::fs::write(&other, JOB.replace("seed = 2", "seed = 3")).unwrap();
+    let o = granjet(&other, &reference).output().unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("finished run of another job"), "{err}");
+    // The same job again is a no-op.
+    let job = dir.path().join("job.toml");
+    assert!(granjet(&job, &reference).output().unwrap().status.success());
+}

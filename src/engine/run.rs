@@ -171,8 +171,24 @@ fn segments(dir: &Path, kind: &str) -> Vec<(u64, PathBuf)> {
 /// `scene`, in `ctx.dir`.
 pub fn run_in_dir(spec: &JobSpec, scene: &Scene, ctx: &RunContext) -> Result<Outcome> {
     let dir = ctx.dir;
-    if dir.join("DONE").exists() {
-        return Ok(Outcome::Done(None));
+    let done = dir.join("DONE");
+    if done.exists() {
+        let text = std::fs::read_to_string(&done).map_err(io(&done))?;
+        let id = serde_json::from_str::<serde_json::Value>(&text)
+            .ok()
+            .and_then(|v| v["job_id"].as_str().map(String::from));
+        if id.as_deref() == Some(ctx.id) {
+            return Ok(Outcome::Done(None));
+        }
+        return Err(Error::input(
+            &done,
+            None,
+            format!(
+                "{} holds a finished run of another job ({}); choose another output directory or remove this one",
+                dir.display(),
+                id.unwrap_or_else(|| "unknown".into())
+            ),
+        ));
     }
     std::fs::create_dir_all(dir.join("segments")).map_err(io(dir))?;
     let ck = CheckpointDir::new(dir.join("checkpoints"));
@@ -311,7 +327,7 @@ pub fn run_in_dir(spec: &JobSpec, scene: &Scene, ctx: &RunContext) -> Result<Out
         }
         (ctx.progress)(ctx.id, sys.step, steps);
     }
-    finish_products(dir, &st, scene, spec, &layouts)?;
+    finish_products(dir, ctx.id, &st, scene, spec, &layouts)?;
     let sys = &st.system;
     Ok(Outcome::Done(Some(Report {
         steps: sys.step,
@@ -369,6 +385,7 @@ fn telemetry_at(sys: &mut System, e_ref: f64, tel: &mut TelemetryWriter) -> Resu
 /// Join the segments into `frames.h5` and `telemetry.mcap`, then write `DONE`.
 fn finish_products(
     dir: &Path,
+    id: &str,
     st: &JobState,
     scene: &Scene,
     spec: &JobSpec,
@@ -393,6 +410,7 @@ fn finish_products(
     fsync_file(&dir.join("telemetry.mcap"))?;
     sync_dir(dir)?;
     let done = serde_json::json!({
+        "job_id": id,
         "steps": st.system.step,
         "frames": st.next_frame,
         "exits": st.system.exits.len(),
