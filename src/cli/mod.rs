@@ -2,6 +2,8 @@
 
 mod job;
 mod plan;
+mod run;
+mod status;
 
 use clap::{Parser, Subcommand};
 
@@ -19,6 +21,10 @@ enum Command {
     Job(job::JobArgs),
     /// List a campaign's jobs (id, axis values, estimated cost); runs nothing.
     Plan(plan::PlanArgs),
+    /// Run a campaign's jobs on this machine, resuming partial ones.
+    Run(run::RunArgs),
+    /// Show which of a campaign's jobs are done, running, partial, failed or pending.
+    Status(status::StatusArgs),
 }
 
 /// Run the chosen subcommand.
@@ -26,5 +32,7 @@ pub fn dispatch(cli: Cli) -> granjet::error::Result<()> {
     match cli.command {
         Command::Job(a) => job::run(a),
         Command::Plan(a) => plan::run(a),
+        Command::Run(a) => run::run(a),
+        Command::Status(a) => status::run(a),
     }
 }

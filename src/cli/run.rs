@@ -1,0 +1,56 @@
+//! `granjet run CAMPAIGN`: run every job not yet done, resuming partial ones.
+
+use clap::Args;
+use granjet::campaign::Campaign;
+use granjet::error::Error;
+use std::path::PathBuf;
+
+/// Arguments of `granjet run`.
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// The campaign file (TOML).
+    campaign: PathBuf,
+    /// Jobs run at once (one core each).
+    #[arg(long, default_value_t = 1)]
+    jobs: usize,
+    /// Results directory; jobs go to RESULTS/<campaign>/jobs/<id>/.
+    #[arg(long, default_value = "results")]
+    results: PathBuf,
+    /// No progress lines.
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+/// Run it.
+pub fn run(a: RunArgs) -> granjet::error::Result<()> {
+    let c = Campaign::load(&a.campaign)?;
+    let s = granjet::engine::campaign::run_campaign(&c, &a.results, a.jobs, a.quiet)?;
+    eprintln!(
+        "{} done, {} interrupted, {} running elsewhere, {} failed",
+        s.done,
+        s.interrupted,
+        s.busy,
+        s.failed.len()
+    );
+    for (id, e) in &s.failed {
+        eprintln!("failed: job {id}: {e}");
+    }
+    if s.interrupted > 0 {
+        return Err(Error::Interrupted(format!(
+            "{} jobs checkpointed; run `granjet run {}` again to resume",
+            s.interrupted,
+            a.campaign.display()
+        )));
+    }
+    if !s.failed.is_empty() {
+        return Err(Error::input(
+            &a.campaign,
+            None,
+            format!(
+                "{} jobs failed (reasons above and in each job's FAILED file)",
+                s.failed.len()
+            ),
+        ));
+    }
+    Ok(())
+}

@@ -1,0 +1,61 @@
+//! `granjet status CAMPAIGN`: done / running / partial / failed / pending.
+
+use clap::Args;
+use granjet::campaign::Campaign;
+use granjet::engine::status::{status, JobState};
+use std::path::PathBuf;
+
+/// Arguments of `granjet status`.
+#[derive(Debug, Args)]
+pub struct StatusArgs {
+    /// The campaign file (TOML).
+    campaign: PathBuf,
+    /// Results directory.
+    #[arg(long, default_value = "results")]
+    results: PathBuf,
+    /// Print JSON for scripts.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Run it.
+pub fn run(a: StatusArgs) -> granjet::error::Result<()> {
+    let c = Campaign::load(&a.campaign)?;
+    let rows = status(&c, &a.results);
+    if a.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&rows).expect("status serialises")
+        );
+        return Ok(());
+    }
+    let mut counts = [0usize; 5];
+    println!(
+        "{:<16}  {:>5}  {:>5}  {:>5}  state",
+        "job id", "phi0", "mu_p", "seed"
+    );
+    for r in &rows {
+        let (k, s) = match &r.state {
+            JobState::Done => (0, "done".to_string()),
+            JobState::Running { holder } => (1, format!("running ({holder})")),
+            JobState::Partial { progress } => (2, format!("partial ({:.0} %)", 100.0 * progress)),
+            JobState::Failed { error } => (3, format!("failed: {error}")),
+            JobState::Pending => (4, "pending".to_string()),
+        };
+        counts[k] += 1;
+        println!(
+            "{:<16}  {:>5}  {:>5}  {:>5}  {s}",
+            r.id, r.phi0, r.mu_p, r.seed
+        );
+    }
+    println!(
+        "{} jobs: {} done, {} running, {} partial, {} failed, {} pending",
+        rows.len(),
+        counts[0],
+        counts[1],
+        counts[2],
+        counts[3],
+        counts[4]
+    );
+    Ok(())
+}

@@ -1,0 +1,130 @@
+//! The local executor: run a campaign's jobs in parallel on this machine,
+//! each in `results/<campaign>/jobs/<id>/`, resuming partial ones.
+
+use crate::campaign::file::CampaignJob;
+use crate::campaign::Campaign;
+use crate::engine::lock::Lock;
+use crate::engine::run::{run_in_dir, write_atomic, Outcome, RunContext};
+use crate::error::{Error, Result};
+use crate::scene::build::Scene;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+/// The directory of a campaign's jobs.
+pub fn jobs_dir(results: &Path, c: &Campaign) -> PathBuf {
+    results.join(&c.name).join("jobs")
+}
+
+/// How each job of a run ended.
+#[derive(Debug, Default)]
+pub struct RunSummary {
+    /// Finished now or before.
+    pub done: usize,
+    /// Stopped by a signal, resumable.
+    pub interrupted: usize,
+    /// Held by another live process.
+    pub busy: usize,
+    /// Failed, with the reason.
+    pub failed: Vec<(String, String)>,
+}
+
+/// Run every job of `c` not yet done, `jobs` at a time.
+pub fn run_campaign(c: &Campaign, results: &Path, jobs: usize, quiet: bool) -> Result<RunSummary> {
+    let root = jobs_dir(results, c);
+    std::fs::create_dir_all(&root).map_err(Error::io(&root))?;
+    let stop = crate::engine::signals::install();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs.max(1))
+        .build()
+        .map_err(|e| {
+            Error::input(
+                &c.path,
+                None,
+                format!("cannot start {jobs} worker threads: {e}"),
+            )
+        })?;
+    let total = c.jobs.len();
+    let finished = AtomicUsize::new(0);
+    let say = |s: String| {
+        if !quiet {
+            eprintln!("{s}");
+        }
+    };
+    say(format!(
+        "campaign {}: {} jobs, {} at a time, in {}",
+        c.name,
+        total,
+        jobs,
+        root.display()
+    ));
+    let outcomes: Vec<(String, Result<Option<Outcome>>)> = pool.install(|| {
+        use rayon::prelude::*;
+        c.jobs
+            .par_iter()
+            .map(|j| {
+                let r = run_one(c, j, &root.join(&j.id), stop);
+                let n = finished.fetch_add(1, Ordering::SeqCst) + 1;
+                let what = match &r {
+                    Ok(Some(Outcome::Done(Some(_)))) => "done".to_string(),
+                    Ok(Some(Outcome::Done(None))) => "already done".to_string(),
+                    Ok(Some(Outcome::Interrupted { step })) => {
+                        format!("interrupted at step {step}")
+                    }
+                    Ok(None) => "running elsewhere".to_string(),
+                    Err(e) => format!("failed: {e}"),
+                };
+                say(format!(
+                    "[{n}/{total}] job {} (phi0 = {}, mu_p = {}, seed {}): {what}",
+                    j.id, j.phi0, j.mu_p, j.seed
+                ));
+                (j.id.clone(), r)
+            })
+            .collect()
+    });
+    let mut s = RunSummary::default();
+    for (id, r) in outcomes {
+        match r {
+            Ok(Some(Outcome::Done(_))) => s.done += 1,
+            Ok(Some(Outcome::Interrupted { .. })) => s.interrupted += 1,
+            Ok(None) => s.busy += 1,
+            Err(e) => s.failed.push((id, e.to_string())),
+        }
+    }
+    Ok(s)
+}
+
+fn run_one(
+    c: &Campaign,
+    j: &CampaignJob,
+    dir: &Path,
+    stop: &std::sync::atomic::AtomicBool,
+) -> Result<Option<Outcome>> {
+    if stop.load(Ordering::SeqCst) {
+        return Ok(Some(Outcome::Interrupted { step: 0 }));
+    }
+    std::fs::create_dir_all(dir).map_err(Error::io(dir))?;
+    let Some(_lock) = Lock::acquire(dir)? else {
+        return Ok(None);
+    };
+    let spec_path = dir.join("job.toml");
+    if !spec_path.exists() {
+        let text =
+            toml::to_string(&j.spec).map_err(|e| Error::input(&spec_path, None, e.to_string()))?;
+        write_atomic(&spec_path, text.as_bytes())?;
+    }
+    let _ = std::fs::remove_file(dir.join("FAILED"));
+    let r = Scene::build(&j.spec, &c.path).and_then(|scene| {
+        let quiet = |_: &str, _: u64, _: u64| {};
+        let ctx = RunContext {
+            dir,
+            id: &j.id,
+            stop,
+            progress: &quiet,
+        };
+        run_in_dir(&j.spec, &scene, &ctx)
+    });
+    if let Err(e) = &r {
+        let _ = write_atomic(&dir.join("FAILED"), format!("{e}\n").as_bytes());
+    }
+    r.map(Some)
+}

@@ -1,0 +1,94 @@
+//! The state of a campaign's jobs, read from their directories only.
+
+use crate::campaign::Campaign;
+use crate::engine::cost::JobCost;
+use crate::store::checkpoint::CheckpointDir;
+use serde::Serialize;
+use std::path::Path;
+
+/// State of one job.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+#[serde(tag = "state", rename_all = "lowercase")]
+pub enum JobState {
+    /// Finished: `DONE` is present.
+    Done,
+    /// A live process holds its lock.
+    Running {
+        /// Host and pid of the holder.
+        holder: String,
+    },
+    /// Checkpointed, not running.
+    Partial {
+        /// Fraction of the steps done.
+        progress: f64,
+    },
+    /// `FAILED` is present.
+    Failed {
+        /// The reason recorded.
+        error: String,
+    },
+    /// Nothing yet.
+    Pending,
+}
+
+/// One row of the status table.
+#[derive(Clone, Debug, Serialize)]
+pub struct JobStatus {
+    /// Job id.
+    pub id: String,
+    /// Seed.
+    pub seed: u64,
+    /// φ̃0.
+    pub phi0: f64,
+    /// μp.
+    pub mu_p: f64,
+    /// Its state.
+    #[serde(flatten)]
+    pub state: JobState,
+}
+
+/// The status of every job of `c` under `results`.
+pub fn status(c: &Campaign, results: &Path) -> Vec<JobStatus> {
+    let root = crate::engine::campaign::jobs_dir(results, c);
+    c.jobs
+        .iter()
+        .map(|j| {
+            let dir = root.join(&j.id);
+            let lock = crate::engine::lock::holder(&dir.join("lock")).filter(|h| h.alive());
+            let state = if dir.join("DONE").exists() {
+                JobState::Done
+            } else if let Some(h) = lock {
+                JobState::Running {
+                    holder: format!("{}:{}", h.host, h.pid),
+                }
+            } else if let Ok(e) = std::fs::read_to_string(dir.join("FAILED")) {
+                JobState::Failed {
+                    error: e.trim().to_string(),
+                }
+            } else {
+                let last = CheckpointDir::new(dir.join("checkpoints"))
+                    .list()
+                    .ok()
+                    .and_then(|v| v.last().cloned());
+                match last.and_then(|p| step_of(&p)) {
+                    Some(step) => JobState::Partial {
+                        progress: step as f64 / JobCost::estimate(&j.spec).steps.max(1) as f64,
+                    },
+                    None => JobState::Pending,
+                }
+            };
+            JobStatus {
+                id: j.id.clone(),
+                seed: j.seed,
+                phi0: j.phi0,
+                mu_p: j.mu_p,
+                state,
+            }
+        })
+        .collect()
+}
+
+/// The step in a checkpoint's file name `ckpt-<step>.bin`.
+fn step_of(p: &Path) -> Option<u64> {
+    p.file_stem()?.to_str()?.strip_prefix("ckpt-")?.parse().ok()
+}

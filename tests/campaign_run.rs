@@ -1,0 +1,161 @@
+//! `granjet run` on a small campaign: `--jobs 1` and `--jobs 2` give the same
+//! products; a SIGKILLed run resumes to the same products; `status` reads
+//! the state from the job directories.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+const CAMPAIGN: &str = r#"
+name = "tiny"
+[template.jet]
+grains = 250
+r_jet = 4.0
+[template.run]
+t_end = 24.0
+[template.output]
+frame_interval = 4.0
+checkpoint_interval = 2.0
+[materials.soft]
+tc = 0.1
+e = 0.75
+default_for = [0.0, 0.4]
+[axes]
+seeds = [1, 2]
+phi0 = [0.7]
+mu_p = [0.0, 0.4]
+"#;
+
+fn granjet(args: &[&str], cwd: &Path) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_granjet"));
+    c.args(args)
+        .current_dir(cwd)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+    c
+}
+
+fn job_dirs(results: &Path) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(results.join("tiny/jobs"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    v.sort();
+    v
+}
+
+fn newest(dir: &Path) -> Vec<u8> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(dir.join("checkpoints"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    v.sort();
+    std::fs::read(v.pop().unwrap()).unwrap()
+}
+
+fn assert_same(a: &Path, b: &Path) {
+    let (da, db) = (job_dirs(a), job_dirs(b));
+    assert_eq!(da.len(), 4);
+    assert_eq!(
+        da.iter()
+            .map(|p| p.file_name().unwrap().to_owned())
+            .collect::<Vec<_>>(),
+        db.iter()
+            .map(|p| p.file_name().unwrap().to_owned())
+            .collect::<Vec<_>>()
+    );
+    for (x, y) in da.iter().zip(&db) {
+        let h = Command::new("h5diff")
+            .arg("-c")
+            .arg(x.join("frames.h5"))
+            .arg(y.join("frames.h5"))
+            .output()
+            .unwrap();
+        let report = String::from_utf8_lossy(&h.stdout);
+        assert!(h.status.success(), "{}: {report}", x.display());
+        for line in report.lines().filter(|l| l.contains("Not comparable")) {
+            assert!(line.ends_with("is an empty dataset"), "{line}");
+        }
+        assert!(
+            std::fs::read(x.join("telemetry.mcap")).unwrap()
+                == std::fs::read(y.join("telemetry.mcap")).unwrap()
+        );
+        assert!(
+            newest(x) == newest(y),
+            "final checkpoints differ: {}",
+            x.display()
+        );
+        assert!(
+            std::fs::read(x.join("job.toml")).unwrap()
+                == std::fs::read(y.join("job.toml")).unwrap()
+        );
+    }
+}
+
+#[test]
+fn jobs_1_and_2_and_a_killed_run_give_the_same_products() {
+    let dir = tempfile::tempdir().unwrap();
+    let c = dir.path().join("tiny.toml");
+    std::fs::write(&c, CAMPAIGN).unwrap();
+    let c = c.to_str().unwrap();
+    let run = |results: &str, jobs: &str| {
+        let o = granjet(
+            &["run", c, "--jobs", jobs, "--results", results, "--quiet"],
+            dir.path(),
+        )
+        .output()
+        .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    run("one", "1");
+    run("two", "2");
+    assert_same(&dir.path().join("one"), &dir.path().join("two"));
+
+    // Kill -9 at a few moments, then finish.
+    let mut kills = 0;
+    for ms in [150u64, 250, 200] {
+        let mut child = granjet(
+            &["run", c, "--jobs", "2", "--results", "killed", "--quiet"],
+            dir.path(),
+        )
+        .spawn()
+        .unwrap();
+        std::thread::sleep(Duration::from_millis(ms));
+        let _ = child.kill();
+        if !child.wait().unwrap().success() {
+            kills += 1;
+        }
+    }
+    assert!(kills > 0);
+    let o = granjet(&["status", c, "--results", "killed", "--json"], dir.path())
+        .output()
+        .unwrap();
+    let rows: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(rows.as_array().unwrap().len(), 4);
+    run("killed", "2");
+    assert_same(&dir.path().join("one"), &dir.path().join("killed"));
+    let o = granjet(&["status", c, "--results", "killed"], dir.path())
+        .output()
+        .unwrap();
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("4 jobs: 4 done"),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+}
+
+#[test]
+fn a_refused_campaign_creates_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let c = dir.path().join("bad.toml");
+    std::fs::write(&c, CAMPAIGN.replace("phi0 = [0.7]", "phi0 = [0.7, 0.7]")).unwrap();
+    let o = granjet(&["run", c.to_str().unwrap()], dir.path())
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("axes.phi0"));
+    assert!(
+        !dir.path().join("results").exists(),
+        "nothing may be written"
+    );
+}
