@@ -2,6 +2,8 @@
 //! products; a SIGKILLed run resumes to the same products; `status` reads
 //! the state from the job directories.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Duration;
@@ -65,17 +67,7 @@ fn assert_same(a: &Path, b: &Path) {
             .collect::<Vec<_>>()
     );
     for (x, y) in da.iter().zip(&db) {
-        let h = Command::new("h5diff")
-            .arg("-c")
-            .arg(x.join("frames.h5"))
-            .arg(y.join("frames.h5"))
-            .output()
-            .unwrap();
-        let report = String::from_utf8_lossy(&h.stdout);
-        assert!(h.status.success(), "{}: {report}", x.display());
-        for line in report.lines().filter(|l| l.contains("Not comparable")) {
-            assert!(line.ends_with("is an empty dataset"), "{line}");
-        }
+        common::assert_same_frames(&x.join("frames.h5"), &y.join("frames.h5"));
         assert!(
             std::fs::read(x.join("telemetry.mcap")).unwrap()
                 == std::fs::read(y.join("telemetry.mcap")).unwrap()

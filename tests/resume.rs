@@ -2,6 +2,8 @@
 //! and resume: the products equal those of an uninterrupted run, byte for
 //! byte (telemetry, final checkpoint) and by h5diff (frames).
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Duration;
@@ -40,22 +42,7 @@ fn last_checkpoint(dir: &Path) -> PathBuf {
 }
 
 fn assert_same_products(a: &Path, b: &Path) {
-    let h = Command::new("h5diff")
-        .arg("-c")
-        .arg(a.join("frames.h5"))
-        .arg(b.join("frames.h5"))
-        .output()
-        .expect("h5diff (Debian hdf5-tools) runs");
-    let report = String::from_utf8_lossy(&h.stdout);
-    assert!(h.status.success(), "frames differ: {report}");
-    // h5diff exits 0 on objects it cannot compare (e.g. of other shapes): only
-    // empty datasets may be among them.
-    for line in report.lines().filter(|l| l.contains("Not comparable")) {
-        assert!(
-            line.ends_with("is an empty dataset"),
-            "frames differ: {line}"
-        );
-    }
+    common::assert_same_frames(&a.join("frames.h5"), &b.join("frames.h5"));
     let ta = std::fs::read(a.join("telemetry.mcap")).unwrap();
     let tb = std::fs::read(b.join("telemetry.mcap")).unwrap();
     assert!(ta == tb, "telemetry differs");

@@ -24,6 +24,7 @@ use crate::dem::jet::Dispersity;
 use crate::error::{Error, Result};
 use crate::math::Real;
 use crate::scene::job::{
+    default_eta_t_ratio, default_grains, default_kt_ratio, default_r_jet, default_spacing,
     ExitBoxSpec, HealthSpec, IntegratorSpec, JetSpec, JetTestSpec, JobSpec, MaterialSpec,
     OutputSpec, RunSpec, SceneSpec, WallSpec,
 };
@@ -94,16 +95,6 @@ pub struct JetTemplate {
     /// Exit box; default from the jet's length.
     #[serde(default)]
     pub exit_box: Option<ExitBoxSpec>,
-}
-
-fn default_grains() -> usize {
-    8000
-}
-fn default_r_jet() -> Real {
-    15.0
-}
-fn default_spacing() -> Real {
-    1.1
 }
 
 impl Default for JetTemplate {
@@ -528,7 +519,7 @@ fn material_spec(m: &NamedMaterial, mu_p: Real) -> MaterialSpec {
         tc: m.tc,
         e: m.e,
         mu_p,
-        kt_over_kn: 0.2,
-        eta_t_over_eta_n: 0.5,
+        kt_over_kn: default_kt_ratio(),
+        eta_t_over_eta_n: default_eta_t_ratio(),
     }
 }

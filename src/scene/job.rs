@@ -92,13 +92,13 @@ pub struct JetSpec {
 fn default_dispersity() -> Dispersity {
     Dispersity::Bi
 }
-fn default_grains() -> usize {
+pub(crate) fn default_grains() -> usize {
     8000
 }
-fn default_r_jet() -> Real {
+pub(crate) fn default_r_jet() -> Real {
     15.0
 }
-fn default_spacing() -> Real {
+pub(crate) fn default_spacing() -> Real {
     1.1
 }
 
@@ -174,10 +174,10 @@ pub struct MaterialSpec {
     pub eta_t_over_eta_n: Real,
 }
 
-fn default_kt_ratio() -> Real {
+pub(crate) fn default_kt_ratio() -> Real {
     0.2
 }
-fn default_eta_t_ratio() -> Real {
+pub(crate) fn default_eta_t_ratio() -> Real {
     0.5
 }
 

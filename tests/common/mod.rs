@@ -45,6 +45,23 @@ pub fn state(sys: &mut System, id: u32) -> (granjet::math::V2, granjet::math::V2
     (g.pos[k], g.vel[k], g.omega[k])
 }
 
-pub fn exists(p: &Path) -> bool {
-    p.exists()
+/// Assert two `frames.h5` files hold the same data by `h5diff -c`. h5diff
+/// exits 0 on objects it cannot compare (e.g. of other shapes), so only empty
+/// datasets may be among those.
+pub fn assert_same_frames(a: &Path, b: &Path) {
+    let h = std::process::Command::new("h5diff")
+        .arg("-c")
+        .arg(a)
+        .arg(b)
+        .output()
+        .expect("h5diff (Debian hdf5-tools) runs");
+    let report = String::from_utf8_lossy(&h.stdout);
+    assert!(h.status.success(), "{} differs: {report}", a.display());
+    for line in report.lines().filter(|l| l.contains("Not comparable")) {
+        assert!(
+            line.ends_with("is an empty dataset"),
+            "{} differs: {line}",
+            a.display()
+        );
+    }
 }
