@@ -10,6 +10,7 @@ pub mod dem;
 pub mod engine;
 pub mod error;
 pub mod math;
+pub mod measure;
 pub mod scene;
 pub mod store;
 

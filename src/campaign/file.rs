@@ -25,7 +25,7 @@ use crate::error::{Error, Result};
 use crate::math::Real;
 use crate::scene::job::{
     default_eta_t_ratio, default_grains, default_kt_ratio, default_r_jet, default_spacing,
-    ExitBoxSpec, HealthSpec, IntegratorSpec, JetSpec, JetTestSpec, JobSpec, MaterialSpec,
+    ExitBoxSpec, HealthSpec, IntegratorSpec, JetSpec, JetTestSpec, JobSpec, MaterialSpec, MeasureSpec,
     OutputSpec, RunSpec, SceneSpec, WallSpec,
 };
 use schemars::JsonSchema;
@@ -74,6 +74,9 @@ pub struct Template {
     /// Health bounds.
     #[serde(default)]
     pub health: HealthSpec,
+    /// Measurement window and sampling interval.
+    #[serde(default)]
+    pub measure: Option<MeasureSpec>,
 }
 
 /// Jet geometry shared by the jobs (φ̃0 and dispersity come from the axes).
@@ -506,6 +509,7 @@ impl CampaignFile {
             run: t.run.clone(),
             output: t.output.clone(),
             health: t.health.clone(),
+            measure: t.measure.clone(),
         };
         spec.name = Some(format!("{campaign}/{}", job_id(&spec)));
         spec

@@ -106,9 +106,39 @@ impl JetGeometry {
         mean_area / (self.spacing * self.spacing * 3f64.sqrt() / 2.0)
     }
 
+    /// Lattice sites of the scene: `round(N/φ̃0)`.
+    pub fn sites(&self) -> usize {
+        (self.grains as Real / self.phi0_tilde).round() as usize
+    }
+
+    /// `x` of the last lattice row (the jet's back), without building the scene.
+    pub fn back_x(&self) -> Real {
+        let per_row = [self.row_sites(0).len(), self.row_sites(1).len()];
+        let (mut filled, mut r) = (0usize, 0usize);
+        loop {
+            filled += per_row[r % 2];
+            if filled >= self.sites() || per_row[r % 2] == 0 {
+                break;
+            }
+            r += 1;
+        }
+        let dx_row = self.spacing * 3f64.sqrt() / 2.0;
+        self.front_x + r as Real * dx_row
+    }
+
+    /// Time origin of the run: the front row's large grains touch the target at `t = 0`.
+    pub fn t0(&self) -> Real {
+        -(self.front_x - 0.5) / self.u0
+    }
+
+    /// When the jet's back row reaches the target.
+    pub fn t_tail(&self) -> Real {
+        (self.back_x() - 0.5) / self.u0 + self.t0()
+    }
+
     /// Build the scene with the given seed.
     pub fn build(&self, springs: &TargetSprings, rng: &mut Rng) -> JetScene {
-        let sites = (self.grains as Real / self.phi0_tilde).round() as usize;
+        let sites = self.sites();
         let dx_row = self.spacing * 3f64.sqrt() / 2.0;
         let rows = [self.row_sites(0), self.row_sites(1)];
         let mut lattice = Vec::with_capacity(sites);
@@ -124,6 +154,7 @@ impl JetGeometry {
             r += 1;
         }
         let back_x = lattice.last().map_or(self.front_x, |p| p.x);
+        debug_assert_eq!(back_x, self.back_x());
         // Exact thinning: keep N sites chosen by a seeded shuffle, in lattice order.
         let mut keep: Vec<u32> = (0..sites as u32).collect();
         rng.shuffle(&mut keep);
@@ -194,7 +225,7 @@ impl JetGeometry {
                 });
             }
         }
-        let t0 = -(self.front_x - 0.5) / self.u0;
+        let t0 = self.t0();
         JetScene {
             grains,
             tethers,
@@ -203,7 +234,7 @@ impl JetGeometry {
             phi_ini: self.phi_ini(),
             back_x,
             t0,
-            t_tail: (back_x - 0.5) / self.u0 + t0,
+            t_tail: self.t_tail(),
         }
     }
 

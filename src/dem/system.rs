@@ -743,3 +743,59 @@ impl System {
         all
     }
 }
+
+/// One touching pair and the force of its contact on the first grain.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PairForce {
+    /// Array index of the first grain.
+    pub i: u32,
+    /// Array index of the second grain.
+    pub j: u32,
+    /// Force on `i` from `j` (on `j`: the opposite).
+    pub force: V2,
+}
+
+impl System {
+    /// The touching grain pairs now and their contact forces, from the
+    /// current positions, velocities and stored tangential histories (the
+    /// histories are read, not advanced). Plane contacts are not included.
+    ///
+    /// This is a measurement, and it leaves the trajectory untouched: if the
+    /// pair list is stale it is rebuilt here, which is exactly what the next
+    /// step would do first (for velocity Verlet the list is always current
+    /// at a step boundary).
+    pub fn contact_forces(&mut self) -> Vec<PairForce> {
+        if self.frictional() {
+            self.refresh_list::<Coulomb>();
+            self.pair_forces::<Coulomb>()
+        } else {
+            self.refresh_list::<NoFriction>();
+            self.pair_forces::<NoFriction>()
+        }
+    }
+
+    fn pair_forces<T: Tangential>(&self) -> Vec<PairForce> {
+        let law = LawCoefficients::new(&self.material, 0.0);
+        let g = &self.grains;
+        let side = |k: usize| Side {
+            pos: g.pos[k],
+            vel: g.vel[k],
+            omega: if T::ON { g.omega[k] } else { 0.0 },
+            radius: g.radius[k],
+        };
+        let mut out = Vec::new();
+        for (p, pr) in self.nlist.pairs.iter().enumerate() {
+            let mut xi = if T::ON { self.nlist.xi[p] } else { 0.0 };
+            if let Some(c) =
+                contact::pair::<T>(&law, &side(pr[0] as usize), &side(pr[1] as usize), &mut xi)
+            {
+                out.push(PairForce {
+                    i: pr[0],
+                    j: pr[1],
+                    force: c.force,
+                });
+            }
+        }
+        out
+    }
+}

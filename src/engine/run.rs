@@ -20,7 +20,10 @@ use crate::scene::build::Scene;
 use crate::scene::job::JobSpec;
 use crate::store::checkpoint::{CheckpointDir, CheckpointError, Header, FORMAT_VERSION};
 use crate::store::h5md::{read_frames, FrameSink, H5mdWriter};
-use crate::store::telemetry::{self, CheckpointMsg, EnergyMsg, GrainsMsg, TelemetryWriter};
+use crate::measure::Measurement;
+use crate::store::telemetry::{
+    self, CheckpointMsg, EnergyMsg, GrainsMsg, TelemetryWriter, TgMsg,
+};
 use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -42,6 +45,8 @@ pub struct JobState {
     /// Step of the checkpoint this state was saved in (0 before the first);
     /// it also names the segment being written, which starts there.
     pub checkpointed_at: u64,
+    /// The mesh measurement (jet scenes).
+    pub measure: Option<Measurement>,
 }
 
 /// How a run ended without error.
@@ -205,14 +210,14 @@ pub fn run_in_dir(spec: &JobSpec, scene: &Scene, ctx: &RunContext) -> Result<Out
             );
             l.state
         }
-        Ok(None) => fresh_state(scene),
+        Ok(None) => fresh_state(spec, scene),
         Err(e @ (CheckpointError::Incompatible { .. } | CheckpointError::Corrupt { .. })) => {
             eprintln!("warning: {e}; the job restarts from the beginning");
             log(dir, &format!("warning: {e}; restarting"));
             for p in ck.list().map_err(ck_err)? {
                 std::fs::remove_file(&p).map_err(io(&p))?;
             }
-            fresh_state(scene)
+            fresh_state(spec, scene)
         }
         Err(e) => return Err(ck_err(e)),
     };
@@ -261,6 +266,21 @@ pub fn run_in_dir(spec: &JobSpec, scene: &Scene, ctx: &RunContext) -> Result<Out
         if f < fsteps.len() && fsteps[f] == sys.step {
             sink.send(frame(sys, &scene.groups, &scene.labels))?;
             st.next_frame += 1;
+        }
+        if let Some(m) = st.measure.as_mut() {
+            if m.next_time() <= spec.run.t_end && m.next_step(sys.t0, sys_dt) == sys.step {
+                let contacts = sys.contact_forces();
+                let p = m.sample(&sys.grains, &contacts);
+                if p.n > 0 {
+                    tel.tg_center(&TgMsg {
+                        t: p.t,
+                        step: sys.step,
+                        tg: p.tg,
+                        samples: p.n,
+                    })
+                    .map_err(tel_err)?;
+                }
+            }
         }
         if sys.step >= st.next_telemetry {
             telemetry_at(sys, st.e_ref, tel)?;
@@ -313,6 +333,11 @@ pub fn run_in_dir(spec: &JobSpec, scene: &Scene, ctx: &RunContext) -> Result<Out
         if fnext < fsteps.len() {
             target = target.min(fsteps[fnext]);
         }
+        if let Some(m) = &st.measure {
+            if m.next_time() <= spec.run.t_end {
+                target = target.min(m.next_step(sys.t0, sys_dt).max(sys.step + 1));
+            }
+        }
         let n = target - sys.step;
         st.grain_steps += n * sys.grains.len() as u64;
         sys.run(n);
@@ -339,7 +364,7 @@ pub fn run_in_dir(spec: &JobSpec, scene: &Scene, ctx: &RunContext) -> Result<Out
     })))
 }
 
-fn fresh_state(scene: &Scene) -> JobState {
+fn fresh_state(spec: &JobSpec, scene: &Scene) -> JobState {
     let mut system = scene.system.clone();
     let e_ref = system.energy().total() + system.energy_exited;
     JobState {
@@ -349,6 +374,7 @@ fn fresh_state(scene: &Scene) -> JobState {
         grain_steps: 0,
         next_telemetry: 0,
         checkpointed_at: 0,
+        measure: spec.measurement(),
     }
 }
 
@@ -399,6 +425,19 @@ fn finish_products(
         }
     }
     w.write_table(&exit_table(&st.system, &scene.labels))?;
+    if let Some(m) = &st.measure {
+        let mut sys = st.system.clone();
+        let contacts = sys.contact_forces();
+        let labels: Vec<u32> = sys
+            .grains
+            .id
+            .iter()
+            .map(|&id| scene.labels[id as usize] as u32)
+            .collect();
+        for t in m.tables(&contacts, &labels) {
+            w.write_table(&t)?;
+        }
+    }
     w.finish()?;
     fsync_file(&tmp)?;
     std::fs::rename(&tmp, dir.join("frames.h5")).map_err(io(dir))?;

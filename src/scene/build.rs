@@ -76,16 +76,7 @@ impl Scene {
         let mut rng = Rng::new(spec.seed);
         let (inits, labels, tethers, bonds, plane, bx, t0, jet) = match &spec.scene {
             SceneSpec::Jet(j) => {
-                let geo = JetGeometry {
-                    grains: j.grains,
-                    phi0_tilde: j.phi0,
-                    dispersity: j.dispersity,
-                    r_jet: j.r_jet,
-                    r_tar: j.r_tar.unwrap_or(2.2 * j.r_jet),
-                    spacing: j.spacing,
-                    front_x: 1.0,
-                    u0: 1.0,
-                };
+                let geo = j.geometry();
                 let springs = TargetSprings {
                     kw: spec.wall.kw,
                     eta_w,

@@ -3,7 +3,7 @@
 //! Every section but `[scene]` has defaults, which are the source study's
 //! choices (model.md). Unknown keys are refused.
 
-use crate::dem::jet::Dispersity;
+use crate::dem::jet::{Dispersity, JetGeometry};
 use crate::dem::material::Material;
 use crate::dem::system::Scheme;
 use crate::error::{Error, Result};
@@ -44,6 +44,48 @@ pub struct JobSpec {
     /// Numerical-health bounds.
     #[serde(default)]
     pub health: HealthSpec,
+    /// Measurement on the meshes near the target (jet scenes only); default
+    /// the source's window.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub measure: Option<MeasureSpec>,
+}
+
+/// When the meshes near the target are sampled.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct MeasureSpec {
+    /// Window `(start, end)` (d/u0): samples with `start ≤ t < end` enter the
+    /// means; default `(0.6 T, T)` with `T` the earlier of `run.t_end` and the
+    /// time the jet's tail reaches the target: the source's `(180, 300)` for
+    /// its runs.
+    #[serde(default)]
+    pub window: Option<[Real; 2]>,
+    /// Sampling interval (d/u0); the `Tg(t)` series of the centre mesh is
+    /// sampled at the same times, from the impact on.
+    #[serde(default = "default_sample_interval")]
+    pub interval: Real,
+}
+
+pub(crate) fn default_sample_interval() -> Real {
+    0.5
+}
+
+impl Default for MeasureSpec {
+    fn default() -> Self {
+        MeasureSpec {
+            window: None,
+            interval: default_sample_interval(),
+        }
+    }
+}
+
+impl MeasureSpec {
+    /// The window, with its default resolved for a run to `t_end` whose
+    /// jet's tail reaches the target at `t_tail`.
+    pub fn window(&self, t_end: Real, t_tail: Real) -> [Real; 2] {
+        let t = t_end.min(t_tail);
+        self.window.unwrap_or([0.6 * t, t])
+    }
 }
 
 fn default_seed() -> u64 {
@@ -87,6 +129,27 @@ pub struct JetSpec {
     /// Test-only switches of the target.
     #[serde(default)]
     pub test: JetTestSpec,
+}
+
+impl JetSpec {
+    /// The jet's geometry: front row at `x = 1`, speed `u0 = 1`.
+    pub fn geometry(&self) -> JetGeometry {
+        JetGeometry {
+            grains: self.grains,
+            phi0_tilde: self.phi0,
+            dispersity: self.dispersity,
+            r_jet: self.r_jet,
+            r_tar: self.r_tar(),
+            spacing: self.spacing,
+            front_x: 1.0,
+            u0: 1.0,
+        }
+    }
+
+    /// `R_tar`, resolved.
+    pub fn r_tar(&self) -> Real {
+        self.r_tar.unwrap_or(2.2 * self.r_jet)
+    }
 }
 
 fn default_dispersity() -> Dispersity {
@@ -500,8 +563,65 @@ impl JobSpec {
                     self.run.t_end
                 ));
             }
+            self.validate_measure(j)?;
+        } else if self.measure.is_some() {
+            return Err(
+                "section `measure` applies to jet scenes only (the meshes sit on the jet's target); remove it"
+                    .into(),
+            );
         }
         Ok(())
+    }
+
+    /// The measurement window and interval of a jet scene.
+    fn validate_measure(&self, j: &JetSpec) -> std::result::Result<(), String> {
+        let m = self.measure.clone().unwrap_or_default();
+        let t_end = self.run.t_end;
+        if !(m.interval.is_finite() && m.interval > 0.0) {
+            return Err(format!(
+                "field `measure.interval` = {} must be a finite number > 0",
+                m.interval
+            ));
+        }
+        let tail = j.geometry().t_tail();
+        let [a, b] = m.window(t_end, tail);
+        if !(a.is_finite() && b.is_finite() && a >= 0.0 && a < b) {
+            return Err(format!(
+                "field `measure.window` = [{a}, {b}] must be two finite times with 0 <= start < end (d/u0, from the impact)"
+            ));
+        }
+        if b > t_end {
+            return Err(format!(
+                "field `measure.window` ends at {b}, after the run's end (run.t_end = {t_end}); end it at or before {t_end}"
+            ));
+        }
+        if b > tail {
+            return Err(format!(
+                "field `measure.window` ends at {b}, after the jet's tail reaches the target (t = {tail:.1}), when the flow is no longer fed; end it before {tail:.1} or use more grains"
+            ));
+        }
+        if m.interval > b - a {
+            return Err(format!(
+                "field `measure.interval` = {} is longer than the window ({a} to {b}): no sample would be taken",
+                m.interval
+            ));
+        }
+        Ok(())
+    }
+
+    /// The measurement of a jet scene, resolved (`None` for grain lists).
+    pub fn measurement(&self) -> Option<crate::measure::Measurement> {
+        let SceneSpec::Jet(j) = &self.scene else {
+            return None;
+        };
+        let m = self.measure.clone().unwrap_or_default();
+        let [a, b] = m.window(self.run.t_end, j.geometry().t_tail());
+        Some(crate::measure::Measurement::new(
+            crate::measure::MeshGeometry::new(j.r_tar()),
+            a,
+            b,
+            m.interval,
+        ))
     }
 
     /// The resolved material (the spec is validated).
