@@ -11,6 +11,7 @@ pub mod engine;
 pub mod error;
 pub mod math;
 pub mod measure;
+pub mod reduce;
 pub mod scene;
 pub mod store;
 

@@ -2,6 +2,7 @@
 
 mod job;
 mod plan;
+mod reduce;
 mod run;
 mod status;
 
@@ -25,6 +26,8 @@ enum Command {
     Run(run::RunArgs),
     /// Show which of a campaign's jobs are done, running, partial, failed or pending.
     Status(status::StatusArgs),
+    /// Turn a campaign's finished jobs into ensemble tables, fitted laws and a report.
+    Reduce(reduce::ReduceArgs),
 }
 
 /// Run the chosen subcommand.
@@ -34,5 +37,6 @@ pub fn dispatch(cli: Cli) -> granjet::error::Result<()> {
         Command::Plan(a) => plan::run(a),
         Command::Run(a) => run::run(a),
         Command::Status(a) => status::run(a),
+        Command::Reduce(a) => reduce::run(a),
     }
 }

@@ -14,5 +14,9 @@ pub fn generated() -> Vec<(&'static str, String)> {
             "grainlist-line.schema.json",
             pretty(schemars::schema_for!(super::grainlist::Line)),
         ),
+        (
+            "campaign.schema.json",
+            pretty(schemars::schema_for!(crate::campaign::file::CampaignFile)),
+        ),
     ]
 }
