@@ -170,6 +170,24 @@ const MISTAKES: &[(&str, &str, &str, &[&str])] = &[
         "5:1",
         &["`jet.r_jet`", "at least 1"],
     ),
+    (
+        "dt_over_tc = 0.02\n",
+        "dt_over_tc = 0.02\n\n[template.measure]\nwindow = [10.0, 400.0]\n",
+        "11:1",
+        &["`measure.window`", "after the run's end"],
+    ),
+    (
+        "dt_over_tc = 0.02\n",
+        "dt_over_tc = 0.02\n\n[template.measure]\nwindow = [10.0, 200.0]\n",
+        "11:1",
+        &["`measure.window`", "tail reaches the target"],
+    ),
+    (
+        "dt_over_tc = 0.02\n",
+        "dt_over_tc = 0.02\n\n[template.measure]\ninterval = 0.0\n",
+        "11:1",
+        &["`measure.interval`", "> 0"],
+    ),
 ];
 
 #[test]

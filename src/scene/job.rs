@@ -597,7 +597,8 @@ impl JobSpec {
         }
         if b > tail {
             return Err(format!(
-                "field `measure.window` ends at {b}, after the jet's tail reaches the target (t = {tail:.1}), when the flow is no longer fed; end it before {tail:.1} or use more grains"
+                "field `measure.window` ends at {b}, after the jet's tail reaches the target (t = {tail:.1} at phi0 = {}), when the flow is no longer fed; end it before {tail:.1} or use more grains",
+                j.phi0
             ));
         }
         if m.interval > b - a {
