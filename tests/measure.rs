@@ -72,7 +72,12 @@ fn shear_along_y_gives_the_strain_rate_and_the_temperature_of_the_profile() {
         for k in -5..5 {
             let m = mesh(&v, l, k);
             // v̄x at the bin centre, ∂v̄x/∂y from the shifted bins, Dxy half of it.
-            assert!((m.vx - rate * m.y).abs() < 1e-15, "vx {} at y {}", m.vx, m.y);
+            assert!(
+                (m.vx - rate * m.y).abs() < 1e-15,
+                "vx {} at y {}",
+                m.vx,
+                m.y
+            );
             assert!((m.dvx_dy - rate).abs() < 1e-14, "dvx_dy {}", m.dvx_dy);
             assert!(m.dvy_dx.abs() < 1e-15);
             assert!((m.dxy - rate / 2.0).abs() < 1e-14);
@@ -210,10 +215,17 @@ fn measuring_leaves_the_trajectory_untouched() {
         .unwrap()
         .state;
     assert_eq!(st.system.step, bare.step);
-    assert_eq!(st.system.grains, bare.grains, "same grains, same order, same bits");
+    assert_eq!(
+        st.system.grains, bare.grains,
+        "same grains, same order, same bits"
+    );
     assert_eq!(st.system.nlist.xi, bare.nlist.xi);
     let m = st.measure.expect("a jet job measures");
-    assert_eq!(m.halves[0].samples + m.halves[1].samples, 32, "8 d/u0 every 0.25");
+    assert_eq!(
+        m.halves[0].samples + m.halves[1].samples,
+        32,
+        "8 d/u0 every 0.25"
+    );
     assert_eq!(m.halves[0].samples, 16);
     assert_eq!(m.tg_series.len(), 49, "t = 0, 0.25, …, 12");
 }

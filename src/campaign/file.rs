@@ -25,8 +25,8 @@ use crate::error::{Error, Result};
 use crate::math::Real;
 use crate::scene::job::{
     default_eta_t_ratio, default_grains, default_kt_ratio, default_r_jet, default_spacing,
-    ExitBoxSpec, HealthSpec, IntegratorSpec, JetSpec, JetTestSpec, JobSpec, MaterialSpec, MeasureSpec,
-    OutputSpec, RunSpec, SceneSpec, WallSpec,
+    ExitBoxSpec, HealthSpec, IntegratorSpec, JetSpec, JetTestSpec, JobSpec, MaterialSpec,
+    MeasureSpec, OutputSpec, RunSpec, SceneSpec, WallSpec,
 };
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};

@@ -1,5 +1,6 @@
 //! Command-line interface: one file per subcommand.
 
+mod figures;
 mod job;
 mod plan;
 mod reduce;
@@ -28,6 +29,8 @@ enum Command {
     Status(status::StatusArgs),
     /// Turn a campaign's finished jobs into ensemble tables, fitted laws and a report.
     Reduce(reduce::ReduceArgs),
+    /// Draw every figure the reduce outputs support (SVG, PNG and the data as CSV).
+    Figures(figures::FiguresArgs),
 }
 
 /// Run the chosen subcommand.
@@ -38,5 +41,6 @@ pub fn dispatch(cli: Cli) -> granjet::error::Result<()> {
         Command::Run(a) => run::run(a),
         Command::Status(a) => status::run(a),
         Command::Reduce(a) => reduce::run(a),
+        Command::Figures(a) => figures::run(a),
     }
 }

@@ -9,7 +9,9 @@ use crate::math::{Real, V2};
 use serde::{Deserialize, Serialize};
 
 /// Grain sizes of the jet.
-#[derive(Clone, Copy, Debug, PartialEq, PartialOrd, Eq, Serialize, Deserialize, schemars::JsonSchema)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, PartialOrd, Eq, Serialize, Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum Dispersity {
     /// Diameters `d` and `0.8 d`, half each (the odd grain large), equal mass.

@@ -7,6 +7,8 @@ use crate::engine::lock::Lock;
 use crate::engine::run::{run_in_dir, write_atomic, Outcome, RunContext};
 use crate::error::{Error, Result};
 use crate::scene::build::Scene;
+use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
+use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
@@ -45,8 +47,23 @@ pub fn run_campaign(c: &Campaign, results: &Path, jobs: usize, quiet: bool) -> R
         })?;
     let total = c.jobs.len();
     let finished = AtomicUsize::new(0);
+    // Bars on a terminal; plain lines otherwise (logs, CI); nothing with --quiet.
+    let term = !quiet && std::io::stderr().is_terminal();
+    let bars = if term {
+        MultiProgress::new()
+    } else {
+        MultiProgress::with_draw_target(ProgressDrawTarget::hidden())
+    };
+    let overall = bars.add(ProgressBar::new(total as u64));
+    overall.set_style(
+        ProgressStyle::with_template("[{elapsed_precise}] {wide_bar} {pos}/{len} jobs, ETA {eta}")
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
     let say = |s: String| {
-        if !quiet {
+        if term {
+            bars.println(s).ok();
+        } else if !quiet {
             eprintln!("{s}");
         }
     };
@@ -62,7 +79,25 @@ pub fn run_campaign(c: &Campaign, results: &Path, jobs: usize, quiet: bool) -> R
         c.jobs
             .par_iter()
             .map(|j| {
-                let r = run_one(c, j, &root.join(&j.id), stop);
+                let bar = bars.insert_before(&overall, ProgressBar::new(1));
+                bar.set_style(
+                    ProgressStyle::with_template("  {prefix} {bar:30} {percent:>3}% {msg}")
+                        .expect("valid template")
+                        .progress_chars("=> "),
+                );
+                bar.set_prefix(j.id.clone());
+                bar.set_message(format!(
+                    "phi0 = {}, mu_p = {}, seed {}",
+                    j.phi0, j.mu_p, j.seed
+                ));
+                let progress = |_: &str, step: u64, steps: u64| {
+                    bar.set_length(steps);
+                    bar.set_position(step);
+                };
+                let r = run_one(c, j, &root.join(&j.id), stop, &progress);
+                bar.finish_and_clear();
+                bars.remove(&bar);
+                overall.inc(1);
                 let n = finished.fetch_add(1, Ordering::SeqCst) + 1;
                 let what = match &r {
                     Ok(Some(Outcome::Done(Some(_)))) => "done".to_string(),
@@ -81,6 +116,7 @@ pub fn run_campaign(c: &Campaign, results: &Path, jobs: usize, quiet: bool) -> R
             })
             .collect()
     });
+    overall.finish_and_clear();
     let mut s = RunSummary::default();
     for (id, r) in outcomes {
         match r {
@@ -98,6 +134,7 @@ fn run_one(
     j: &CampaignJob,
     dir: &Path,
     stop: &std::sync::atomic::AtomicBool,
+    progress: &(dyn Fn(&str, u64, u64) + Sync),
 ) -> Result<Option<Outcome>> {
     if stop.load(Ordering::SeqCst) {
         return Ok(Some(Outcome::Interrupted { step: 0 }));
@@ -114,12 +151,11 @@ fn run_one(
     }
     let _ = std::fs::remove_file(dir.join("FAILED"));
     let r = Scene::build(&j.spec, &c.path).and_then(|scene| {
-        let quiet = |_: &str, _: u64, _: u64| {};
         let ctx = RunContext {
             dir,
             id: &j.id,
             stop,
-            progress: &quiet,
+            progress,
         };
         run_in_dir(&j.spec, &scene, &ctx)
     });

@@ -16,14 +16,12 @@
 use crate::dem::system::System;
 use crate::engine::job::{exit_table, file_meta, frame, frame_steps, health, layouts};
 use crate::error::{Error, Result};
+use crate::measure::Measurement;
 use crate::scene::build::Scene;
 use crate::scene::job::JobSpec;
 use crate::store::checkpoint::{CheckpointDir, CheckpointError, Header, FORMAT_VERSION};
 use crate::store::h5md::{read_frames, FrameSink, H5mdWriter};
-use crate::measure::Measurement;
-use crate::store::telemetry::{
-    self, CheckpointMsg, EnergyMsg, GrainsMsg, TelemetryWriter, TgMsg,
-};
+use crate::store::telemetry::{self, CheckpointMsg, EnergyMsg, GrainsMsg, TelemetryWriter, TgMsg};
 use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::{Path, PathBuf};

@@ -77,7 +77,12 @@ impl MeshGeometry {
 
     /// Shifted bin of `y` (0 = centred on `−5Δy`), if in `(−11Δy/2, 11Δy/2]`.
     pub fn shifted_bin(&self, y: Real) -> Option<usize> {
-        Self::interval(y - self.dy / 2.0, self.dy, -(SHIFTED as i64) / 2 - 1, SHIFTED)
+        Self::interval(
+            y - self.dy / 2.0,
+            self.dy,
+            -(SHIFTED as i64) / 2 - 1,
+            SHIFTED,
+        )
     }
 
     /// Centre `y` of bin `b`.
@@ -382,7 +387,11 @@ pub fn derive(geo: &MeshGeometry, acc: &Accumulators) -> Vec<MeshValues> {
                 i_t: positive((tg / p).sqrt()),
                 i_s: positive(dxy.abs() * (mass / p).sqrt()),
                 mu_star: positive(-sxy * sgn / p),
-                z: if m.n > 0 { m.contacts as Real / n } else { Real::NAN },
+                z: if m.n > 0 {
+                    m.contacts as Real / n
+                } else {
+                    Real::NAN
+                },
                 no_contact: if m.n > 0 {
                     m.isolated as Real / n
                 } else {
@@ -485,13 +494,17 @@ pub fn sample_sums(geo: &MeshGeometry, grains: &Grains, contacts: &[PairForce]) 
         })
         .collect();
     // First pass: counts, mass, momentum, area.
-    for k in 0..g.len() {
+    for (k, &mk) in mesh.iter().enumerate() {
         if g.kind[k] != Kind::Jet {
             continue;
         }
         let (p, m, v) = (g.pos[k], g.mass[k], g.vel[k]);
-        let vs = VelSums { n: 1, mass: m, mv: m * v };
-        if let Some(i) = mesh[k] {
+        let vs = VelSums {
+            n: 1,
+            mass: m,
+            mv: m * v,
+        };
+        if let Some(i) = mk {
             let s = &mut acc.main[i];
             s.n += 1;
             s.mass += m;
@@ -509,10 +522,16 @@ pub fn sample_sums(geo: &MeshGeometry, grains: &Grains, contacts: &[PairForce]) 
     let means: Vec<V2> = acc
         .main
         .iter()
-        .map(|s| if s.mass > 0.0 { (1.0 / s.mass) * s.mv } else { V2::ZERO })
+        .map(|s| {
+            if s.mass > 0.0 {
+                (1.0 / s.mass) * s.mv
+            } else {
+                V2::ZERO
+            }
+        })
         .collect();
-    for k in 0..g.len() {
-        if let Some(i) = mesh[k] {
+    for (k, m) in mesh.iter().enumerate() {
+        if let Some(i) = *m {
             let u = g.vel[k] - means[i];
             let m = g.mass[k];
             let s = &mut acc.main[i].muu;
@@ -540,11 +559,9 @@ pub fn sample_sums(geo: &MeshGeometry, grains: &Grains, contacts: &[PairForce]) 
             }
         }
     }
-    for k in 0..g.len() {
-        if let Some(m) = mesh[k] {
-            if touching[k] == 0 {
-                acc.main[m].isolated += 1;
-            }
+    for (m, &t) in mesh.iter().zip(&touching) {
+        if let (Some(m), 0) = (*m, t) {
+            acc.main[m].isolated += 1;
         }
     }
     acc

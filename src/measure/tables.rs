@@ -26,7 +26,11 @@ fn table(name: &str, columns: &[&str], rows: Vec<Vec<Real>>) -> Table {
 }
 
 fn values(name: &str, v: &[MeshValues]) -> Table {
-    table(name, &VALUE_COLUMNS, v.iter().map(MeshValues::row).collect())
+    table(
+        name,
+        &VALUE_COLUMNS,
+        v.iter().map(MeshValues::row).collect(),
+    )
 }
 
 impl Measurement {
@@ -47,9 +51,23 @@ impl Measurement {
             table(
                 "mesh_sums",
                 &[
-                    "half", "layer", "bin", "n", "mass", "mvx", "mvy", "muu_xx", "muu_yy",
-                    "muu_xy", "area", "virial_xx", "virial_yy", "virial_xy", "virial_yx",
-                    "contacts", "isolated",
+                    "half",
+                    "layer",
+                    "bin",
+                    "n",
+                    "mass",
+                    "mvx",
+                    "mvy",
+                    "muu_xx",
+                    "muu_yy",
+                    "muu_xy",
+                    "area",
+                    "virial_xx",
+                    "virial_yy",
+                    "virial_xy",
+                    "virial_yx",
+                    "contacts",
+                    "isolated",
                 ],
                 sums,
             ),

@@ -131,7 +131,7 @@ mod tests {
         let sp = std::f64::consts::PI.sqrt();
         let p32 = std::f64::consts::PI * sp;
         let q = phi * gv; // 1.564
-        // Expanded: (1 + A q)(1 + B q) = 1 + (A+B) q + A B q^2, A = (1+e)/2, B = (3e-1)(1+e)/4
+                          // Expanded: (1 + A q)(1 + B q) = 1 + (A+B) q + A B q^2, A = (1+e)/2, B = (3e-1)(1+e)/4
         let a = 0.9;
         let b = 1.4 * 1.8 / 4.0;
         let fs0 = 2.0 * (1.0 + (a + b) * q + a * b * q * q) / (sp * 4.6 * gv);

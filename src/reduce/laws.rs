@@ -86,7 +86,8 @@ pub fn fit_all(cells: &[CellEnsemble]) -> Vec<FitRow> {
             let power = Law::MuPower {
                 mu_s_fixed: frictionless.then_some(0.0),
             };
-            let specs: [(&str, Law, &str, &str, &str, Vec<&str>); 4] = [
+            type Spec<'a> = (&'a str, Law, &'a str, &'a str, &'a str, Vec<&'a str>);
+            let specs: [Spec; 4] = [
                 (
                     "eos_t",
                     Law::Eos,
@@ -316,9 +317,8 @@ impl Derived {
         let t = find(fits, g, "ab", "eos_t")?;
         let s = find(fits, g, "ab", "eos_s")?;
         let p = |f: &FitRow, n: &str| f.param(n).map(|v| v.0);
-        let power = find(fits, g, "ab", "mu_power").and_then(|f| {
-            (p(f, "mu_s") == Some(0.0)).then_some((p(f, "b")?, p(f, "beta")?))
-        });
+        let power = find(fits, g, "ab", "mu_power")
+            .and_then(|f| (p(f, "mu_s") == Some(0.0)).then_some((p(f, "b")?, p(f, "beta")?)));
         Some(Derived {
             phi_t: p(t, "phi_T")?,
             a_t: p(t, "a_T")?,
@@ -339,7 +339,8 @@ impl Derived {
 
     /// `β_s = (1 − β/2) α_s`.
     fn beta_s(&self) -> Option<Real> {
-        self.power.map(|(_, beta)| (1.0 - beta / 2.0) * self.alpha_s)
+        self.power
+            .map(|(_, beta)| (1.0 - beta / 2.0) * self.alpha_s)
     }
 
     /// `−σxy sgn(Dxy)/(m Dxy²) = b a_s^β_s (φ_s − φ)^(−β_s)`.
@@ -424,9 +425,16 @@ pub fn curves_csv(cells: &[CellEnsemble], fits: &[FitRow]) -> String {
         };
         let end = d.phi_end() - 1e-3 * d.phi_end();
         let xs = grid((lo - 0.02).min(end - 0.05), end, CURVE_POINTS, false);
-        push(&g, "ab", "derived_dxy_tg", &xs, &|phi| d.dxy_over_sqrt_tg(phi));
+        push(&g, "ab", "derived_dxy_tg", &xs, &|phi| {
+            d.dxy_over_sqrt_tg(phi)
+        });
         if d.power.is_some() {
-            let xs = grid((lo - 0.02).min(d.phi_s - 0.05), d.phi_s * (1.0 - 1e-3), CURVE_POINTS, false);
+            let xs = grid(
+                (lo - 0.02).min(d.phi_s - 0.05),
+                d.phi_s * (1.0 - 1e-3),
+                CURVE_POINTS,
+                false,
+            );
             push(&g, "ab", "shear_divergence", &xs, &|phi| {
                 d.shear_ratio_of_gap(d.phi_s - phi).unwrap_or(Real::NAN)
             });
@@ -545,8 +553,9 @@ pub fn checks(cells: &[CellEnsemble], fits: &[FitRow]) -> Vec<Check> {
 
 /// `checks.csv`.
 pub fn checks_csv(cells: &[CellEnsemble], fits: &[FitRow]) -> String {
-    let mut s =
-        String::from("dispersity,mu_p,material,relation,data,points,median_ratio,rms_log10_ratio\n");
+    let mut s = String::from(
+        "dispersity,mu_p,material,relation,data,points,median_ratio,rms_log10_ratio\n",
+    );
     for c in checks(cells, fits) {
         let _ = writeln!(
             s,

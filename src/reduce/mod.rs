@@ -218,7 +218,7 @@ fn col(t: &Table, path: &Path, name: &str) -> Result<usize> {
 
 fn load_job(dir: &Path, seed: u64) -> Result<JobData> {
     let frames = dir.join("frames.h5");
-    let rd = |name: &str| read_table(&frames, name).map_err(|e| Error::Frames(e));
+    let rd = |name: &str| read_table(&frames, name).map_err(Error::Frames);
     Ok(JobData {
         seed,
         meshes: rd("meshes")?,
@@ -229,12 +229,41 @@ fn load_job(dir: &Path, seed: u64) -> Result<JobData> {
     })
 }
 
+/// One mesh of one job: where it is, its grain samples and its quantities.
+struct SeedMesh {
+    layer: usize,
+    bin: usize,
+    x: Real,
+    y: Real,
+    grain_samples: Real,
+    /// In [`QUANTITIES`] order.
+    q: Vec<Real>,
+}
+
 /// The per-seed value of every quantity of every mesh of a `meshes` table.
-fn quantities(t: &Table, path: &Path) -> Result<Vec<(usize, usize, Real, Real, Real, Vec<Real>)>> {
+fn quantities(t: &Table, path: &Path) -> Result<Vec<SeedMesh>> {
     let c = |n: &str| col(t, path, n);
-    let (layer, bin, x, y, gs) = (c("layer")?, c("bin")?, c("x")?, c("y")?, c("grain_samples")?);
+    let (layer, bin, x, y, gs) = (
+        c("layer")?,
+        c("bin")?,
+        c("x")?,
+        c("y")?,
+        c("grain_samples")?,
+    );
     let idx: Vec<usize> = [
-        "vx", "vy", "tg", "phi", "sxx", "syy", "sxy", "p", "dxy", "i_t", "i_s", "mu_star", "z",
+        "vx",
+        "vy",
+        "tg",
+        "phi",
+        "sxx",
+        "syy",
+        "sxy",
+        "p",
+        "dxy",
+        "i_t",
+        "i_s",
+        "mu_star",
+        "z",
         "no_contact",
     ]
     .iter()
@@ -275,7 +304,14 @@ fn quantities(t: &Table, path: &Path) -> Result<Vec<(usize, usize, Real, Real, R
                 dxy.abs() / tg.sqrt(),
                 -sxy * sgn / (dxy * dxy),
             ];
-            (r[layer] as usize, r[bin] as usize, r[x], r[y], r[gs], q)
+            SeedMesh {
+                layer: r[layer] as usize,
+                bin: r[bin] as usize,
+                x: r[x],
+                y: r[y],
+                grain_samples: r[gs],
+                q,
+            }
         })
         .collect())
 }
@@ -309,23 +345,35 @@ fn ensemble(cell: Cell, e: Real, tc: Real, jobs: &[JobData]) -> Result<CellEnsem
     let mut meshes = Vec::with_capacity(n_mesh);
     let mut steady = Vec::with_capacity(n_mesh);
     for m in 0..n_mesh {
-        let (layer, bin, x, y, _, _) = per_job[0][m];
+        let SeedMesh {
+            layer, bin, x, y, ..
+        } = per_job[0][m];
         let per_seed: Vec<Vec<Real>> = (0..QUANTITIES.len())
-            .map(|q| per_job.iter().map(|j| j[m].5[q]).collect())
+            .map(|q| per_job.iter().map(|j| j[m].q[q]).collect())
             .collect();
         let (mean, std): (Vec<Real>, Vec<Real>) = per_seed.iter().map(|v| mean_std(v)).unzip();
-        let gs_min = per_job.iter().map(|j| j[m].4).fold(Real::INFINITY, Real::min);
+        let gs_min = per_job
+            .iter()
+            .map(|j| j[m].grain_samples)
+            .fold(Real::INFINITY, Real::min);
         let finite_all = |q: &str| per_seed[qi(q)].iter().all(|v| v.is_finite());
         let in_fit = layer < 2
             && gs_min >= MIN_GRAIN_SAMPLES
             && per_seed[qi("p")].iter().all(|&p| p > 0.0)
             && per_seed[qi("dxy")].iter().all(|&d| d != 0.0)
-            && ["phi", "i_t", "i_s", "mu_star", "dxy_over_sqrt_tg", "shear_ratio"]
-                .iter()
-                .all(|q| finite_all(q));
+            && [
+                "phi",
+                "i_t",
+                "i_s",
+                "mu_star",
+                "dxy_over_sqrt_tg",
+                "shear_ratio",
+            ]
+            .iter()
+            .all(|q| finite_all(q));
         let st = ["tg", "phi", "p"].map(|q| {
             let k = qi(q);
-            let h = |s: usize| mean_std(&halves.iter().map(|j| j[s][m].5[k]).collect::<Vec<_>>()).0;
+            let h = |s: usize| mean_std(&halves.iter().map(|j| j[s][m].q[k]).collect::<Vec<_>>()).0;
             (h(0), h(1), std[k])
         });
         steady.push(st);
@@ -458,7 +506,10 @@ fn ejecta_csv(cells: &[(Cell, Vec<&JobData>)]) -> Result<String> {
     for (cell, jobs) in cells {
         let mut counts = vec![0u64; nb];
         for j in jobs {
-            let (vx, vy) = (col(&j.exits, &j.frames, "vx")?, col(&j.exits, &j.frames, "vy")?);
+            let (vx, vy) = (
+                col(&j.exits, &j.frames, "vx")?,
+                col(&j.exits, &j.frames, "vy")?,
+            );
             for r in &j.exits.rows {
                 let a = ejecta_angle_deg(r[vx], r[vy]);
                 let b = (((a + 90.0) / EJECTA_BIN_DEG).floor() as usize).min(nb - 1);
@@ -474,7 +525,11 @@ fn ejecta_csv(cells: &[(Cell, Vec<&JobData>)]) -> Result<String> {
                 cell_fields(cell),
                 num(lo),
                 num(lo + EJECTA_BIN_DEG),
-                num(if total > 0 { n as Real / total as Real } else { Real::NAN })
+                num(if total > 0 {
+                    n as Real / total as Real
+                } else {
+                    Real::NAN
+                })
             );
         }
     }
@@ -513,8 +568,9 @@ fn snapshot(cell: &Cell, job: &JobData) -> Result<(String, String, String)> {
     let mut grains = String::from("x,y,r,species,kind\n");
     let mut at = BTreeMap::new();
     for (kind, list) in [("jet", &jet), ("wall", &wall)] {
-        for &(id, p, d, sp) in list.iter() {
-            at.insert(id, p);
+        for q in list.iter() {
+            let (p, d, sp) = (q.pos, q.diameter, q.species);
+            at.insert(q.id, p);
             let _ = writeln!(
                 grains,
                 "{},{},{},{sp},{kind}",

@@ -56,7 +56,12 @@ fn law_line(f: &FitRow) -> String {
 }
 
 /// The report of a reduced campaign.
-pub fn markdown(c: &Campaign, cells: &[CellEnsemble], fits: &[FitRow], missing: &[String]) -> String {
+pub fn markdown(
+    c: &Campaign,
+    cells: &[CellEnsemble],
+    fits: &[FitRow],
+    missing: &[String],
+) -> String {
     let mut s = String::new();
     let jobs: usize = cells.iter().map(|c| c.seeds.len()).sum();
     let _ = writeln!(s, "# Reduce report: campaign `{}`\n", c.name);
@@ -174,7 +179,10 @@ fn reading(s: &mut String, g: &Group, cells: &[&CellEnsemble], fits: &[FitRow]) 
         );
     }
     // Dead zone and normal-stress difference in layer (a) of the densest cell.
-    if let Some(c) = cells.iter().max_by(|a, b| a.cell.phi0.total_cmp(&b.cell.phi0)) {
+    if let Some(c) = cells
+        .iter()
+        .max_by(|a, b| a.cell.phi0.total_cmp(&b.cell.phi0))
+    {
         let a: Vec<_> = c.meshes.iter().filter(|m| m.layer == 0).collect();
         if let Some(min) = a
             .iter()

@@ -1304,6 +1304,102 @@ pub fn read_frames(path: &Path, layouts: &[GroupLayout]) -> Result<Vec<Frame>, H
     Ok(frames)
 }
 
+/// Read back the table `/observables/<name>` that [`H5mdWriter::write_table`] wrote.
+pub fn read_table(path: &Path, name: &str) -> Result<Table, H5mdError> {
+    let h5 = |source: hdf5::Error| H5mdError::Hdf5 {
+        path: path.to_path_buf(),
+        source,
+    };
+    let file = hdf5::File::open(path).map_err(h5)?;
+    let ds = file.dataset(&format!("observables/{name}")).map_err(h5)?;
+    let columns: Vec<String> = ds
+        .attr("columns")
+        .and_then(|a| a.read_raw::<FixedAscii<256>>())
+        .map_err(h5)?
+        .iter()
+        .map(|s| s.as_str().to_owned())
+        .collect();
+    let shape = ds.shape();
+    let flat: Vec<f64> = ds.read_raw().map_err(h5)?;
+    let cols = columns.len();
+    if shape.len() != 2 || shape[1] != cols || flat.len() != shape[0] * cols {
+        return Err(H5mdError::Input {
+            path: path.to_path_buf(),
+            message: format!("table {name} has shape {shape:?} but {cols} column names"),
+        });
+    }
+    Ok(Table {
+        name: name.to_owned(),
+        columns,
+        rows: flat.chunks(cols.max(1)).map(<[f64]>::to_vec).collect(),
+    })
+}
+
+/// One filled slot of a stored frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StoredParticle {
+    /// The particle's id (the scene's label).
+    pub id: i64,
+    /// Position.
+    pub pos: [f64; 2],
+    /// Diameter.
+    pub diameter: f64,
+    /// Species.
+    pub species: i32,
+}
+
+/// The time of the last frame and the particles of group `group` in it.
+pub fn read_last_particles(
+    path: &Path,
+    group: &str,
+) -> Result<(f64, Vec<StoredParticle>), H5mdError> {
+    let h5 = |source: hdf5::Error| H5mdError::Hdf5 {
+        path: path.to_path_buf(),
+        source,
+    };
+    let file = hdf5::File::open(path).map_err(h5)?;
+    let base = format!("particles/{group}");
+    let times: Vec<f64> = file
+        .dataset(&format!("{base}/position/time"))
+        .and_then(|d| d.read_raw())
+        .map_err(h5)?;
+    let Some(&time) = times.last() else {
+        return Ok((f64::NAN, Vec::new()));
+    };
+    let ids: Vec<i64> = file
+        .dataset(&format!("{base}/id/value"))
+        .and_then(|d| d.read_raw())
+        .map_err(h5)?;
+    let pos: Vec<f64> = file
+        .dataset(&format!("{base}/position/value"))
+        .and_then(|d| d.read_raw())
+        .map_err(h5)?;
+    let diameter: Vec<f64> = file
+        .dataset(&format!("{base}/diameter"))
+        .and_then(|d| d.read_raw())
+        .map_err(h5)?;
+    let species: Vec<i32> = file
+        .dataset(&format!("{base}/species"))
+        .and_then(|d| d.read_raw())
+        .map_err(h5)?;
+    let slots = diameter.len();
+    let f = times.len() - 1;
+    let mut out = Vec::new();
+    for s in 0..slots {
+        let id = ids[f * slots + s];
+        if id >= 0 {
+            let p = &pos[(f * slots + s) * 2..(f * slots + s) * 2 + 2];
+            out.push(StoredParticle {
+                id,
+                pos: [p[0], p[1]],
+                diameter: diameter[s],
+                species: species[s],
+            });
+        }
+    }
+    Ok((time, out))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1953,85 +2049,4 @@ mod tests {
             vec![1, 3]
         );
     }
-}
-
-/// Read back the table `/observables/<name>` that [`H5mdWriter::write_table`] wrote.
-pub fn read_table(path: &Path, name: &str) -> Result<Table, H5mdError> {
-    let h5 = |source: hdf5::Error| H5mdError::Hdf5 {
-        path: path.to_path_buf(),
-        source,
-    };
-    let file = hdf5::File::open(path).map_err(h5)?;
-    let ds = file.dataset(&format!("observables/{name}")).map_err(h5)?;
-    let columns: Vec<String> = ds
-        .attr("columns")
-        .and_then(|a| a.read_raw::<FixedAscii<256>>())
-        .map_err(h5)?
-        .iter()
-        .map(|s| s.as_str().to_owned())
-        .collect();
-    let shape = ds.shape();
-    let flat: Vec<f64> = ds.read_raw().map_err(h5)?;
-    let cols = columns.len();
-    if shape.len() != 2 || shape[1] != cols || flat.len() != shape[0] * cols {
-        return Err(H5mdError::Input {
-            path: path.to_path_buf(),
-            message: format!(
-                "table {name} has shape {shape:?} but {cols} column names"
-            ),
-        });
-    }
-    Ok(Table {
-        name: name.to_owned(),
-        columns,
-        rows: flat.chunks(cols.max(1)).map(<[f64]>::to_vec).collect(),
-    })
-}
-
-/// The stored particles of group `group` in the last frame: `(id, position, diameter, species)`
-/// of every filled slot.
-pub fn read_last_particles(
-    path: &Path,
-    group: &str,
-) -> Result<(f64, Vec<(i64, [f64; 2], f64, i32)>), H5mdError> {
-    let h5 = |source: hdf5::Error| H5mdError::Hdf5 {
-        path: path.to_path_buf(),
-        source,
-    };
-    let file = hdf5::File::open(path).map_err(h5)?;
-    let base = format!("particles/{group}");
-    let times: Vec<f64> = file
-        .dataset(&format!("{base}/position/time"))
-        .and_then(|d| d.read_raw())
-        .map_err(h5)?;
-    let Some(&time) = times.last() else {
-        return Ok((f64::NAN, Vec::new()));
-    };
-    let ids: Vec<i64> = file
-        .dataset(&format!("{base}/id/value"))
-        .and_then(|d| d.read_raw())
-        .map_err(h5)?;
-    let pos: Vec<f64> = file
-        .dataset(&format!("{base}/position/value"))
-        .and_then(|d| d.read_raw())
-        .map_err(h5)?;
-    let diameter: Vec<f64> = file
-        .dataset(&format!("{base}/diameter"))
-        .and_then(|d| d.read_raw())
-        .map_err(h5)?;
-    let species: Vec<i32> = file
-        .dataset(&format!("{base}/species"))
-        .and_then(|d| d.read_raw())
-        .map_err(h5)?;
-    let slots = diameter.len();
-    let f = times.len() - 1;
-    let mut out = Vec::new();
-    for s in 0..slots {
-        let id = ids[f * slots + s];
-        if id >= 0 {
-            let p = &pos[(f * slots + s) * 2..(f * slots + s) * 2 + 2];
-            out.push((id, [p[0], p[1]], diameter[s], species[s]));
-        }
-    }
-    Ok((time, out))
 }
