@@ -148,15 +148,23 @@ fn reading(s: &mut String, g: &Group, cells: &[&CellEnsemble], fits: &[FitRow]) 
     let _ = writeln!(s, "Reading:\n");
     if let (Some(t), Some(sh)) = (get("eos_t", "phi_T"), get("eos_s", "phi_s")) {
         let rel = |v: Real| if v < PHI_MAX { "below" } else { "above" };
+        let place = if rel(t.0) == rel(sh.0) {
+            format!("both {}", rel(t.0))
+        } else {
+            format!("φ_T {} and φ_s {}", rel(t.0), rel(sh.0))
+        };
         let _ = writeln!(
             s,
             "- The equations of state extrapolate to φ_T = {} (in I_T) and φ_s = {} (in I_s), \
-             {} and {} the densest packing φ_max = {PHI_MAX:.3}; they differ by {:.1} combined σ.",
+             {place} the densest packing φ_max = {PHI_MAX:.3}; they differ by {:.1} combined σ{}.",
             pm(t),
             pm(sh),
-            rel(t.0),
-            rel(sh.0),
-            (t.0 - sh.0).abs() / (t.1 * t.1 + sh.1 * sh.1).sqrt()
+            (t.0 - sh.0).abs() / (t.1 * t.1 + sh.1 * sh.1).sqrt(),
+            if t.0 > sh.0 {
+                ": the flow jams in I_s before it does in I_T"
+            } else {
+                ""
+            }
         );
     }
     if let (Some(at), Some(as_)) = (get("eos_t", "alpha_T"), get("eos_s", "alpha_s")) {
