@@ -172,3 +172,27 @@ fn reduce_without_finished_jobs_says_what_to_run() {
     assert!(!o.status.success());
     assert!(err.contains("granjet reduce c.toml"), "{err}");
 }
+
+/// The committed figures of the reference campaign are what its committed
+/// reduce outputs give: CSV and SVG byte for byte, PNG pixel for pixel.
+#[test]
+fn committed_reference_figures_regenerate_from_the_committed_reduce_outputs() {
+    let base = Path::new(env!("CARGO_MANIFEST_DIR")).join("results/paper-frictionless-bi");
+    let out = tempfile::tempdir().unwrap();
+    let r = granjet::figures::write_all(&base.join("reduce"), out.path()).unwrap();
+    assert!(r.written.len() >= 10, "{:?}", r.written);
+    let committed = files(&base.join("figures"));
+    let made = files(out.path());
+    assert_eq!(
+        committed.iter().map(|f| &f.0).collect::<Vec<_>>(),
+        made.iter().map(|f| &f.0).collect::<Vec<_>>()
+    );
+    for ((n, a), (_, b)) in committed.iter().zip(&made) {
+        if n.ends_with(".png") {
+            let px = |bytes: &[u8]| granjet::figures::plot::decode_png_rgb(bytes).unwrap();
+            assert!(px(a) == px(b), "{n}: pixels differ from the committed figure");
+        } else {
+            assert!(a == b, "{n}: differs from the committed file; rerun granjet figures and commit");
+        }
+    }
+}
