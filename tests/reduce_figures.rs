@@ -190,9 +190,15 @@ fn committed_reference_figures_regenerate_from_the_committed_reduce_outputs() {
     for ((n, a), (_, b)) in committed.iter().zip(&made) {
         if n.ends_with(".png") {
             let px = |bytes: &[u8]| granjet::figures::plot::decode_png_rgb(bytes).unwrap();
-            assert!(px(a) == px(b), "{n}: pixels differ from the committed figure");
+            assert!(
+                px(a) == px(b),
+                "{n}: pixels differ from the committed figure"
+            );
         } else {
-            assert!(a == b, "{n}: differs from the committed file; rerun granjet figures and commit");
+            assert!(
+                a == b,
+                "{n}: differs from the committed file; rerun granjet figures and commit"
+            );
         }
     }
 }
