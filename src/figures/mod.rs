@@ -2857,25 +2857,4 @@ mod tests {
         };
         assert_eq!(g.stem(), "bi_mu0p2_soft-x");
     }
-
-    /// Writes every figure of a richer synthetic data set (several μp and
-    /// both dispersities) to `demo_figs/`; run with `--ignored`.
-    #[test]
-    #[ignore = "writes demo files; run with --ignored"]
-    fn write_demo() {
-        let tmp = tempfile::tempdir().unwrap();
-        let red = tmp.path().join("reduce");
-        synth(
-            &red,
-            &[
-                ("bi", 0.0, "soft", 0.1),
-                ("bi", 0.4, "soft", 0.1),
-                ("bi", 1.0, "hard", 0.01),
-                ("mono", 0.0, "soft", 0.1),
-            ],
-        );
-        let out = Path::new(env!("CARGO_MANIFEST_DIR")).join("demo_figs");
-        let r = write_all(&red, &out).unwrap();
-        println!("{r:#?}");
-    }
 }

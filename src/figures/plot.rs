@@ -1928,12 +1928,4 @@ mod tests {
         assert!(clip_segment((-1.0, 2.0), (-0.5, 3.0), (0.0, 1.0), (0.0, 1.0)).is_none());
     }
 
-    #[test]
-    #[ignore = "writes demo files; run with --ignored"]
-    fn write_demo() {
-        let fig = demo_figure();
-        let dir = env!("CARGO_MANIFEST_DIR");
-        std::fs::write(format!("{dir}/demo.svg"), render_svg(&fig).unwrap()).unwrap();
-        std::fs::write(format!("{dir}/demo.png"), render_png(&fig).unwrap()).unwrap();
-    }
 }
