@@ -36,6 +36,9 @@ pub enum Error {
     /// Telemetry could not be written.
     #[error("telemetry: {0}")]
     Telemetry(String),
+    /// Worker threads could not be started.
+    #[error("threads: {0}")]
+    Threads(String),
     /// The simulation left the bounds of numerical health; nothing after it was written.
     #[error("numerical health: at step {step} (t = {time:.4}), {quantity} = {value:.6e} exceeds its bound {bound:.6e}; grains {grains:?}. {hint}")]
     Health {

@@ -207,6 +207,7 @@ fn measuring_leaves_the_trajectory_untouched() {
         id: "test",
         stop: &stop,
         progress: &|_, _, _| {},
+        pool: None,
     };
     run_in_dir(&spec, &scene, &ctx).unwrap();
     let st: JobState = CheckpointDir::new(out.join("checkpoints"))

@@ -69,7 +69,10 @@ fn run_reduce_figures_end_to_end_and_again_identically() {
     // The ensemble table: 2 cells × 3 layers × 10 bins, every seed counted.
     let meshes = std::fs::read_to_string(reduce.join("meshes.csv")).unwrap();
     assert_eq!(meshes.lines().count(), 1 + 60);
-    assert!(meshes.lines().skip(1).all(|l| l.split(',').nth(10) == Some("2")));
+    assert!(meshes
+        .lines()
+        .skip(1)
+        .all(|l| l.split(',').nth(10) == Some("2")));
     // The fits: 4 laws × 3 layer sets, and the frictionless power law fixes μs = 0.
     let fits: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(reduce.join("fits.json")).unwrap()).unwrap();
@@ -87,7 +90,10 @@ fn run_reduce_figures_end_to_end_and_again_identically() {
     assert!(report.contains("4 finished jobs of 4 reduced"), "{report}");
     // The snapshot: the densest cell's frame at the end, with the wall.
     let snap = std::fs::read_to_string(reduce.join("snapshot.json")).unwrap();
-    assert!(snap.contains("\"phi0\": 0.9") && snap.contains("\"t\": 16"), "{snap}");
+    assert!(
+        snap.contains("\"phi0\": 0.9") && snap.contains("\"t\": 16"),
+        "{snap}"
+    );
     let grains = std::fs::read_to_string(reduce.join("snapshot_grains.csv")).unwrap();
     assert!(grains.lines().filter(|l| l.ends_with(",wall")).count() > 10);
 
@@ -114,10 +120,16 @@ fn run_reduce_figures_end_to_end_and_again_identically() {
     ] {
         for ext in ["svg", "png", "csv"] {
             let name = format!("{stem}.{ext}");
-            assert!(made.iter().any(|(n, _)| *n == name), "{name} missing: {out}");
+            assert!(
+                made.iter().any(|(n, _)| *n == name),
+                "{name} missing: {out}"
+            );
         }
     }
-    assert!(out.contains("skipped fig08"), "one μp: no per-μp figure: {out}");
+    assert!(
+        out.contains("skipped fig08"),
+        "one μp: no per-μp figure: {out}"
+    );
     // And again: CSV and SVG the same bytes, PNG the same pixels.
     std::fs::remove_dir_all(&figs).unwrap();
     granjet(&["figures", "c.toml"], d);
@@ -146,7 +158,10 @@ fn reduce_without_finished_jobs_says_what_to_run() {
         .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success());
-    assert!(err.contains("no finished job") && err.contains("granjet run c.toml"), "{err}");
+    assert!(
+        err.contains("no finished job") && err.contains("granjet run c.toml"),
+        "{err}"
+    );
     assert!(!d.join("results/tiny/reduce").exists(), "nothing written");
     let o = Command::new(env!("CARGO_BIN_EXE_granjet"))
         .args(["figures", "c.toml"])

@@ -14,6 +14,10 @@ pub struct JobArgs {
     /// No progress bar or summary.
     #[arg(long, short)]
     quiet: bool,
+    /// Threads for the job's steps; the products are bit-identical for any
+    /// number.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..))]
+    threads: u16,
 }
 
 /// Run it.
@@ -21,7 +25,10 @@ pub fn run(a: JobArgs) -> granjet::error::Result<()> {
     let o = granjet::engine::job::run_job(
         &a.job,
         &a.out,
-        granjet::engine::job::RunOptions { quiet: a.quiet },
+        granjet::engine::job::RunOptions {
+            quiet: a.quiet,
+            threads: a.threads as usize,
+        },
     )?;
     match o {
         granjet::engine::run::Outcome::Interrupted { step } => Err(granjet::error::Error::Interrupted(format!(

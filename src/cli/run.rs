@@ -10,9 +10,13 @@ use std::path::PathBuf;
 pub struct RunArgs {
     /// The campaign file (TOML).
     campaign: PathBuf,
-    /// Jobs run at once (one core each).
+    /// Jobs run at once.
     #[arg(long, default_value_t = 1)]
     jobs: usize,
+    /// Threads for each job's steps (`--jobs N --threads T` uses N × T
+    /// threads in all); the products are bit-identical for any number.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..))]
+    threads: u16,
     /// Results directory; jobs go to RESULTS/<campaign>/jobs/<id>/.
     #[arg(long, default_value = "results")]
     results: PathBuf,
@@ -24,7 +28,13 @@ pub struct RunArgs {
 /// Run it.
 pub fn run(a: RunArgs) -> granjet::error::Result<()> {
     let c = Campaign::load(&a.campaign)?;
-    let s = granjet::engine::campaign::run_campaign(&c, &a.results, a.jobs, a.quiet)?;
+    let s = granjet::engine::campaign::run_campaign(
+        &c,
+        &a.results,
+        a.jobs,
+        a.threads as usize,
+        a.quiet,
+    )?;
     eprintln!(
         "{} done, {} interrupted, {} running elsewhere, {} failed",
         s.done,

@@ -17,6 +17,8 @@ use crate::dem::rng::Rng;
 use crate::math::{Real, V2};
 use serde::{Deserialize, Serialize};
 
+mod par;
+
 /// Time integration scheme.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case")]
@@ -134,6 +136,8 @@ struct Work {
     permute: PermuteScratch,
     /// Valid for the current arrays.
     resolved: bool,
+    /// Buffers of the multi-threaded step (unused by the serial one).
+    par: par::Scratch,
 }
 
 /// Everything a scene gives to make a [`System`].
@@ -212,6 +216,26 @@ impl System {
             (true, Scheme::Ab2) => self.run_with::<Coulomb, false>(n),
             (false, Scheme::VelocityVerlet) => self.run_with::<NoFriction, true>(n),
             (true, Scheme::VelocityVerlet) => self.run_with::<Coulomb, true>(n),
+        }
+    }
+
+    /// Advance by `n` steps on the threads of `pool` (serially without one,
+    /// or when it has a single thread). The result is bit-identical to
+    /// [`System::run`] whatever the number of threads: contacts are evaluated
+    /// in parallel into a per-pair buffer, and every grain then sums its
+    /// contributions in pair order, exactly as the serial loop does.
+    pub fn run_on(&mut self, n: u64, pool: Option<&rayon::ThreadPool>) {
+        match pool {
+            Some(pool) if pool.current_num_threads() > 1 => {
+                let threads = pool.current_num_threads();
+                pool.install(|| match (self.frictional(), self.scheme) {
+                    (false, Scheme::Ab2) => self.run_par::<NoFriction, false>(n, threads),
+                    (true, Scheme::Ab2) => self.run_par::<Coulomb, false>(n, threads),
+                    (false, Scheme::VelocityVerlet) => self.run_par::<NoFriction, true>(n, threads),
+                    (true, Scheme::VelocityVerlet) => self.run_par::<Coulomb, true>(n, threads),
+                })
+            }
+            _ => self.run(n),
         }
     }
 
@@ -327,6 +351,7 @@ impl System {
                 .map(|b| [w.index_of[b.a as usize], w.index_of[b.b as usize]]),
         );
         w.resolved = true;
+        w.par.springs_valid = false;
     }
 
     /// Array index of a stable id, if the grain is still present.

@@ -30,8 +30,21 @@ pub struct RunSummary {
     pub failed: Vec<(String, String)>,
 }
 
-/// Run every job of `c` not yet done, `jobs` at a time.
-pub fn run_campaign(c: &Campaign, results: &Path, jobs: usize, quiet: bool) -> Result<RunSummary> {
+/// Run every job of `c` not yet done, `jobs` at a time, each on `threads`
+/// threads: `jobs × threads` threads in all.
+///
+/// Each running job steps on a rayon pool of its own (made when the job
+/// starts, dropped when it ends; none for `threads ≤ 1`), beside the pool of
+/// `jobs` threads that hands out the jobs. A job's pool serves only that
+/// job, so one job's fine-grained step work never queues behind another's,
+/// and the thread count stays out of every product.
+pub fn run_campaign(
+    c: &Campaign,
+    results: &Path,
+    jobs: usize,
+    threads: usize,
+    quiet: bool,
+) -> Result<RunSummary> {
     let root = jobs_dir(results, c);
     std::fs::create_dir_all(&root).map_err(Error::io(&root))?;
     let stop = crate::engine::signals::install();
@@ -68,10 +81,11 @@ pub fn run_campaign(c: &Campaign, results: &Path, jobs: usize, quiet: bool) -> R
         }
     };
     say(format!(
-        "campaign {}: {} jobs, {} at a time, in {}",
+        "campaign {}: {} jobs, {} at a time on {} thread(s) each, in {}",
         c.name,
         total,
         jobs,
+        threads.max(1),
         root.display()
     ));
     let outcomes: Vec<(String, Result<Option<Outcome>>)> = pool.install(|| {
@@ -94,7 +108,7 @@ pub fn run_campaign(c: &Campaign, results: &Path, jobs: usize, quiet: bool) -> R
                     bar.set_length(steps);
                     bar.set_position(step);
                 };
-                let r = run_one(c, j, &root.join(&j.id), stop, &progress);
+                let r = run_one(c, j, &root.join(&j.id), threads, stop, &progress);
                 bar.finish_and_clear();
                 bars.remove(&bar);
                 overall.inc(1);
@@ -133,6 +147,7 @@ fn run_one(
     c: &Campaign,
     j: &CampaignJob,
     dir: &Path,
+    threads: usize,
     stop: &std::sync::atomic::AtomicBool,
     progress: &(dyn Fn(&str, u64, u64) + Sync),
 ) -> Result<Option<Outcome>> {
@@ -151,11 +166,13 @@ fn run_one(
     }
     let _ = std::fs::remove_file(dir.join("FAILED"));
     let r = Scene::build(&j.spec, &c.path).and_then(|scene| {
+        let pool = crate::engine::job::job_pool(threads)?;
         let ctx = RunContext {
             dir,
             id: &j.id,
             stop,
             progress,
+            pool: pool.as_ref(),
         };
         run_in_dir(&j.spec, &scene, &ctx)
     });

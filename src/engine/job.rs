@@ -17,6 +17,22 @@ use std::time::Instant;
 pub struct RunOptions {
     /// No progress bar and no summary lines.
     pub quiet: bool,
+    /// Threads the job's steps run on (0 or 1: serially); the products do
+    /// not depend on it.
+    pub threads: usize,
+}
+
+/// A pool of `threads` threads for one job's steps, or `None` for a serial run.
+pub fn job_pool(threads: usize) -> Result<Option<rayon::ThreadPool>> {
+    if threads <= 1 {
+        return Ok(None);
+    }
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .thread_name(|k| format!("granjet-step-{k}"))
+        .build()
+        .map(Some)
+        .map_err(|e| Error::Threads(format!("cannot start {threads} threads for a job: {e}")))
 }
 
 /// Where frames fall: step 0 and the steps nearest to `t = 0, Δ, 2Δ, …`.
@@ -87,11 +103,13 @@ pub fn run_job(job_path: &Path, out: &Path, opts: RunOptions) -> Result<Outcome>
     };
     let stop = crate::engine::signals::install();
     let id = crate::campaign::id::job_id(&spec);
+    let pool = job_pool(opts.threads)?;
     let ctx = RunContext {
         dir: out,
         id: &id,
         stop,
         progress: &progress,
+        pool: pool.as_ref(),
     };
     let started = Instant::now();
     let outcome = run_in_dir(&spec, &scene, &ctx);

@@ -86,6 +86,9 @@ pub struct RunContext<'a> {
     pub stop: &'a AtomicBool,
     /// Report progress lines.
     pub progress: &'a (dyn Fn(&str, u64, u64) + Sync),
+    /// Threads the job's steps run on (`None`: serially). The products are
+    /// bit-identical whatever the pool; it is not part of any product.
+    pub pool: Option<&'a rayon::ThreadPool>,
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
@@ -338,7 +341,7 @@ pub fn run_in_dir(spec: &JobSpec, scene: &Scene, ctx: &RunContext) -> Result<Out
         }
         let n = target - sys.step;
         st.grain_steps += n * sys.grains.len() as u64;
-        sys.run(n);
+        sys.run_on(n, ctx.pool);
         if let Err(e) = health(
             spec,
             sys,

@@ -1,0 +1,544 @@
+//! The multi-threaded step: the arithmetic of the serial loops of
+//! `system.rs`, in the same order for every grain, so that the state after
+//! any number of steps is bit-identical whatever the number of threads.
+//!
+//! A force evaluation is two parallel passes over fixed chunks:
+//!
+//! - pass A evaluates every listed pair into a per-pair buffer (each pair
+//!   owns its tangential history `ξ`, so advancing it in parallel is
+//!   race-free);
+//! - pass B goes over the grains: each grain adds, in the serial order, its
+//!   body force, its pair forces in pair order (from a per-grain index of its
+//!   pairs, rebuilt with the pair list), its plane contact, its tether and
+//!   bond forces (evaluated serially beforehand into a small buffer), scales
+//!   by `1/m` and `1/I` and, fused in the same pass, takes the integrator
+//!   update that follows the evaluation (AB2, or the closing kick of velocity
+//!   Verlet).
+//!
+//! A grain's sums are thus formed term by term in exactly the serial order;
+//! no floating-point reduction depends on how the work is split. Monitor
+//! quantities are reduced chunk by chunk in a fixed order: contact counts are
+//! integers, the largest overlap keeps the first pair (in pair order, then
+//! plane contacts in grain order) that reaches it, as the serial loop does,
+//! and the largest displacement is a `max`, which is exact.
+
+use super::System;
+use crate::dem::bonds::{bond_force, tether_force};
+use crate::dem::contact::{self, LawCoefficients, Side, Tangential};
+use crate::dem::grains::Grains;
+use crate::math::{Real, V2};
+use rayon::prelude::*;
+
+/// What one listed pair produced in pass A.
+#[derive(Clone, Copy, Debug, Default)]
+struct PairOut {
+    force: V2,
+    ft: Real,
+    touch: bool,
+}
+
+/// Buffers and indices of the multi-threaded step (derived, never state).
+#[derive(Clone, Debug, Default)]
+pub(super) struct Scratch {
+    out: Vec<PairOut>,
+    /// Per grain `k`, `pair_ent[pair_start[k]..pair_start[k + 1]]` are its
+    /// pairs in ascending order, as `p << 1 | (k is the second grain)`.
+    pair_start: Vec<u32>,
+    pair_ent: Vec<u32>,
+    /// `nlist.builds` of the list the pair index was made for.
+    pair_for: Option<u64>,
+    /// Per grain, its tethers then its bonds in order, as `s << 1 | sign`
+    /// with `s` an index into `spring_f` (tethers first, then bonds).
+    spring_start: Vec<u32>,
+    spring_ent: Vec<u32>,
+    spring_f: Vec<V2>,
+    cursor: Vec<u32>,
+    /// The spring index is valid for the current resolved indices.
+    pub(super) springs_valid: bool,
+}
+
+/// What pass B does after a grain's force evaluation.
+#[derive(Clone, Copy, PartialEq)]
+enum After {
+    /// Nothing (the set-up evaluation of velocity Verlet).
+    Nothing,
+    /// The AB2 update; `fresh` first copies the current derivatives into the
+    /// previous ones (forward Euler).
+    Ab2 { fresh: bool },
+    /// The closing half kick of velocity Verlet.
+    Kick,
+}
+
+/// Largest overlap of a chunk strictly above the window's: ratio and array
+/// indices of the pair (the second is `u32::MAX` for the plane).
+type Worst = Option<(Real, [u32; 2])>;
+
+/// What a chunk reports, merged in chunk order.
+#[derive(Default)]
+struct Partial {
+    contacts: u64,
+    worst: Worst,
+    max_dx2: Real,
+    bad: bool,
+    exits: Vec<u32>,
+}
+
+/// The mutable per-grain arrays of one chunk of grains, from index `k0`.
+struct GrainChunk<'a> {
+    k0: usize,
+    pos: &'a mut [V2],
+    vel: &'a mut [V2],
+    acc: &'a mut [V2],
+    prev_vel: &'a mut [V2],
+    prev_acc: &'a mut [V2],
+    angle: &'a mut [Real],
+    omega: &'a mut [Real],
+    alpha: &'a mut [Real],
+    prev_omega: &'a mut [Real],
+    prev_alpha: &'a mut [Real],
+    plane_xi: &'a mut [Real],
+}
+
+/// Items per chunk: some eight chunks per thread for balance on a busy machine.
+fn chunk_len(len: usize, threads: usize) -> usize {
+    len.div_ceil(8 * threads).max(64)
+}
+
+/// Fold `next` into `cur` as the serial loop would have met it after `cur`:
+/// a later candidate wins only when strictly larger.
+fn merge_worst(cur: &mut Worst, next: Worst) {
+    if let Some((r, pr)) = next {
+        match cur {
+            Some((c, _)) if r <= *c => {}
+            _ => *cur = Some((r, pr)),
+        }
+    }
+}
+
+/// Split the per-grain arrays into chunks of `len` grains (the optional
+/// arrays, when empty, give empty slices).
+fn grain_chunks(g: &mut Grains, len: usize) -> Vec<GrainChunk<'_>> {
+    let n = g.len();
+    let count = n.div_ceil(len);
+    let mut pos = g.pos.chunks_mut(len);
+    let mut vel = g.vel.chunks_mut(len);
+    let mut acc = g.acc.chunks_mut(len);
+    let mut prev_vel = g.prev_vel.chunks_mut(len);
+    let mut prev_acc = g.prev_acc.chunks_mut(len);
+    let mut angle = g.angle.chunks_mut(len);
+    let mut omega = g.omega.chunks_mut(len);
+    let mut alpha = g.alpha.chunks_mut(len);
+    let mut prev_omega = g.prev_omega.chunks_mut(len);
+    let mut prev_alpha = g.prev_alpha.chunks_mut(len);
+    let mut plane_xi = g.plane_xi.chunks_mut(len);
+    (0..count)
+        .map(|c| GrainChunk {
+            k0: c * len,
+            pos: pos.next().unwrap_or_default(),
+            vel: vel.next().unwrap_or_default(),
+            acc: acc.next().unwrap_or_default(),
+            prev_vel: prev_vel.next().unwrap_or_default(),
+            prev_acc: prev_acc.next().unwrap_or_default(),
+            angle: angle.next().unwrap_or_default(),
+            omega: omega.next().unwrap_or_default(),
+            alpha: alpha.next().unwrap_or_default(),
+            prev_omega: prev_omega.next().unwrap_or_default(),
+            prev_alpha: prev_alpha.next().unwrap_or_default(),
+            plane_xi: plane_xi.next().unwrap_or_default(),
+        })
+        .collect()
+}
+
+impl System {
+    /// The steps of [`System::run_with`] on the current rayon pool.
+    pub(super) fn run_par<T: Tangential, const VERLET: bool>(&mut self, n: u64, threads: usize) {
+        for _ in 0..n {
+            if VERLET {
+                if self.fresh {
+                    self.refresh_list::<T>();
+                    self.step_par::<T>(false, After::Nothing, threads);
+                    self.fresh = false;
+                }
+                self.kick_drift_par::<T>(threads);
+                self.step += 1;
+                self.refresh_list::<T>();
+                self.step_par::<T>(true, After::Kick, threads);
+            } else {
+                self.refresh_list::<T>();
+                let fresh = self.fresh;
+                self.step_par::<T>(true, After::Ab2 { fresh }, threads);
+                self.fresh = false;
+                self.step += 1;
+            }
+        }
+    }
+
+    /// Make the per-grain pair and spring indices current.
+    fn index_par(&mut self) {
+        let s = &mut self.work.par;
+        let n = self.grains.len();
+        if s.pair_for != Some(self.nlist.builds) || s.pair_start.len() != n + 1 {
+            let pairs = &self.nlist.pairs;
+            s.pair_start.clear();
+            s.pair_start.resize(n + 1, 0);
+            for pr in pairs {
+                s.pair_start[pr[0] as usize + 1] += 1;
+                s.pair_start[pr[1] as usize + 1] += 1;
+            }
+            for k in 0..n {
+                s.pair_start[k + 1] += s.pair_start[k];
+            }
+            s.cursor.clear();
+            s.cursor.extend_from_slice(&s.pair_start[..n]);
+            s.pair_ent.clear();
+            s.pair_ent.resize(2 * pairs.len(), 0);
+            for (p, pr) in pairs.iter().enumerate() {
+                for (side, &k) in pr.iter().enumerate() {
+                    let c = &mut s.cursor[k as usize];
+                    s.pair_ent[*c as usize] = (p as u32) << 1 | side as u32;
+                    *c += 1;
+                }
+            }
+            s.pair_for = Some(self.nlist.builds);
+        }
+        if !s.springs_valid || s.spring_start.len() != n + 1 {
+            // (spring index, grain, sign) in the serial order: tethers, then bonds.
+            let nt = self.tethers.len();
+            let ent = self
+                .work
+                .tether_idx
+                .iter()
+                .enumerate()
+                .map(|(t, &k)| (t, k, 0u32))
+                .chain(
+                    self.work
+                        .bond_idx
+                        .iter()
+                        .enumerate()
+                        .filter(|(_, &[a, b])| a != u32::MAX && b != u32::MAX)
+                        .flat_map(|(b, &[ka, kb])| [(nt + b, ka, 0), (nt + b, kb, 1)]),
+                )
+                .filter(|&(_, k, _)| k != u32::MAX);
+            s.spring_start.clear();
+            s.spring_start.resize(n + 1, 0);
+            for (_, k, _) in ent.clone() {
+                s.spring_start[k as usize + 1] += 1;
+            }
+            for k in 0..n {
+                s.spring_start[k + 1] += s.spring_start[k];
+            }
+            s.cursor.clear();
+            s.cursor.extend_from_slice(&s.spring_start[..n]);
+            s.spring_ent.clear();
+            s.spring_ent.resize(s.spring_start[n] as usize, 0);
+            for (i, k, sign) in ent {
+                let c = &mut s.cursor[k as usize];
+                s.spring_ent[*c as usize] = (i as u32) << 1 | sign;
+                *c += 1;
+            }
+            s.springs_valid = true;
+        }
+    }
+
+    /// One force evaluation (as `forces`) followed by `after`, on the pool.
+    fn step_par<T: Tangential>(&mut self, advance: bool, after: After, threads: usize) {
+        let mut law = LawCoefficients::new(&self.material, self.dt);
+        if !advance {
+            law.dt = 0.0;
+        }
+        self.index_par();
+        let initial = self.monitor.window_overlap.ratio;
+
+        // Tether and bond forces from the state before any update (few: serial).
+        {
+            let s = &mut self.work.par;
+            let g = &self.grains;
+            s.spring_f.clear();
+            for (t, &k) in self.tethers.iter().zip(&self.work.tether_idx) {
+                s.spring_f.push(if k != u32::MAX {
+                    let k = k as usize;
+                    tether_force(t, g.pos[k], g.vel[k])
+                } else {
+                    V2::ZERO
+                });
+            }
+            for (b, &[ka, kb]) in self.bonds.iter().zip(&self.work.bond_idx) {
+                s.spring_f.push(if ka != u32::MAX && kb != u32::MAX {
+                    let (ka, kb) = (ka as usize, kb as usize);
+                    bond_force(b, g.pos[ka], g.pos[kb], g.vel[ka], g.vel[kb])
+                } else {
+                    V2::ZERO
+                });
+            }
+        }
+
+        // Pass A: the pairs.
+        let s = &mut self.work.par;
+        let np = self.nlist.pairs.len();
+        s.out.resize(np, PairOut::default());
+        let part_a: Vec<Partial> = {
+            let g = &self.grains;
+            let (pos, vel, rad, om) = (&g.pos, &g.vel, &g.radius, &g.omega);
+            let pairs = &self.nlist.pairs;
+            let len = chunk_len(np, threads);
+            let mut xis = self.nlist.xi.chunks_mut(len);
+            let jobs: Vec<(usize, &mut [PairOut], &mut [Real])> = s
+                .out
+                .chunks_mut(len)
+                .enumerate()
+                .map(|(c, o)| (c * len, o, xis.next().unwrap_or_default()))
+                .collect();
+            jobs.into_par_iter()
+                .map(|(p0, out, xis)| {
+                    let mut part = Partial::default();
+                    let mut worst_ratio = initial;
+                    for (q, o) in out.iter_mut().enumerate() {
+                        let pr = pairs[p0 + q];
+                        let (i, j) = (pr[0] as usize, pr[1] as usize);
+                        let d = pos[i] - pos[j];
+                        let r2 = d.norm2();
+                        let rs = rad[i] + rad[j];
+                        if r2 >= rs * rs {
+                            if T::ON {
+                                xis[q] = 0.0;
+                            }
+                            o.touch = false;
+                            continue;
+                        }
+                        let r = r2.sqrt();
+                        let nrm = (1.0 / r) * d;
+                        let mut dummy = 0.0;
+                        let xi = if T::ON { &mut xis[q] } else { &mut dummy };
+                        let spin = if T::ON {
+                            rad[i] * om[i] + rad[j] * om[j]
+                        } else {
+                            0.0
+                        };
+                        let c = contact::law::<T>(&law, rs - r, nrm, vel[i] - vel[j], spin, xi);
+                        *o = PairOut {
+                            force: c.force,
+                            ft: c.ft,
+                            touch: true,
+                        };
+                        part.contacts += 1;
+                        let ratio = c.delta / (2.0 * rad[i].min(rad[j]));
+                        if ratio > worst_ratio {
+                            worst_ratio = ratio;
+                            part.worst = Some((ratio, pr));
+                        }
+                    }
+                    part
+                })
+                .collect()
+        };
+
+        // Pass B: the grains.
+        let h = 0.5 * self.dt;
+        let plane = self.plane;
+        let bx = self.exit_box;
+        let s = &self.work.par;
+        let n = self.grains.len();
+        let len = chunk_len(n, threads);
+        let g = &mut self.grains;
+        let radius = std::mem::take(&mut g.radius);
+        let inv_mass = std::mem::take(&mut g.inv_mass);
+        let inv_inertia = std::mem::take(&mut g.inv_inertia);
+        let body_force = std::mem::take(&mut g.body_force);
+        let part_b: Vec<Partial> = grain_chunks(g, len)
+            .into_par_iter()
+            .map(|c| {
+                let mut part = Partial::default();
+                let mut worst_ratio = initial;
+                for q in 0..c.acc.len() {
+                    let k = c.k0 + q;
+                    let mut a = if body_force.is_empty() {
+                        V2::ZERO
+                    } else {
+                        body_force[k]
+                    };
+                    let mut tq: Real = 0.0;
+                    let (e0, e1) = (s.pair_start[k] as usize, s.pair_start[k + 1] as usize);
+                    for &e in &s.pair_ent[e0..e1] {
+                        let o = &s.out[(e >> 1) as usize];
+                        if !o.touch {
+                            continue;
+                        }
+                        if e & 1 == 0 {
+                            a += o.force;
+                        } else {
+                            a -= o.force;
+                        }
+                        if T::ON {
+                            tq -= radius[k] * o.ft;
+                        }
+                    }
+                    if let Some(plane) = plane {
+                        if inv_mass[k] != 0.0 {
+                            let side = Side {
+                                pos: c.pos[q],
+                                vel: c.vel[q],
+                                omega: c.omega[q],
+                                radius: radius[k],
+                            };
+                            let xi = &mut c.plane_xi[q];
+                            match plane.contact::<T>(&law, &side, xi) {
+                                Some(f) => {
+                                    a += f.force;
+                                    if T::ON {
+                                        tq -= radius[k] * f.ft;
+                                    }
+                                    part.contacts += 1;
+                                    let ratio = f.delta / (2.0 * radius[k]);
+                                    if ratio > worst_ratio {
+                                        worst_ratio = ratio;
+                                        part.worst = Some((ratio, [k as u32, u32::MAX]));
+                                    }
+                                }
+                                None => *xi = 0.0,
+                            }
+                        }
+                    }
+                    let (e0, e1) = (s.spring_start[k] as usize, s.spring_start[k + 1] as usize);
+                    for &e in &s.spring_ent[e0..e1] {
+                        let f = s.spring_f[(e >> 1) as usize];
+                        if e & 1 == 0 {
+                            a += f;
+                        } else {
+                            a -= f;
+                        }
+                    }
+                    let a = inv_mass[k] * a;
+                    c.acc[q] = a;
+                    if T::ON {
+                        tq *= inv_inertia[k];
+                        c.alpha[q] = tq;
+                    }
+                    match after {
+                        After::Nothing => {}
+                        After::Kick => {
+                            c.vel[q] += h * a;
+                            if T::ON {
+                                c.omega[q] += h * tq;
+                            }
+                        }
+                        After::Ab2 { fresh } => {
+                            if fresh {
+                                c.prev_vel[q] = c.vel[q];
+                                c.prev_acc[q] = a;
+                                if T::ON {
+                                    c.prev_omega[q] = c.omega[q];
+                                    c.prev_alpha[q] = tq;
+                                }
+                            }
+                            let v = c.vel[q];
+                            let dx = h * (3.0 * v - c.prev_vel[q]);
+                            let p = c.pos[q] + dx;
+                            let nv = v + h * (3.0 * a - c.prev_acc[q]);
+                            c.pos[q] = p;
+                            c.vel[q] = nv;
+                            c.prev_vel[q] = v;
+                            c.prev_acc[q] = a;
+                            let dx2 = dx.norm2();
+                            part.bad |= !(dx2 + nv.norm2()).is_finite();
+                            part.max_dx2 = part.max_dx2.max(dx2);
+                            if let Some(b) = &bx {
+                                if !b.contains(p) {
+                                    part.exits.push(k as u32);
+                                }
+                            }
+                            if T::ON {
+                                let w = c.omega[q];
+                                let al = tq;
+                                c.angle[q] += h * (3.0 * w - c.prev_omega[q]);
+                                let nw = w + h * (3.0 * al - c.prev_alpha[q]);
+                                c.omega[q] = nw;
+                                c.prev_omega[q] = w;
+                                c.prev_alpha[q] = al;
+                                part.bad |= !nw.is_finite();
+                            }
+                        }
+                    }
+                }
+                part
+            })
+            .collect();
+        g.radius = radius;
+        g.inv_mass = inv_mass;
+        g.inv_inertia = inv_inertia;
+        g.body_force = body_force;
+
+        // The monitor, merged in the serial order.
+        let mut contacts = 0u64;
+        let mut worst: Worst = None;
+        let mut max_dx2: Real = 0.0;
+        let mut bad = false;
+        for p in part_a.into_iter().chain(part_b) {
+            contacts += p.contacts;
+            merge_worst(&mut worst, p.worst);
+            max_dx2 = max_dx2.max(p.max_dx2);
+            bad |= p.bad;
+            self.pending_exit.extend_from_slice(&p.exits);
+        }
+        if let Some((ratio, [a, b])) = worst {
+            let g = &self.grains;
+            let id = |k: u32| if k == u32::MAX { k } else { g.id[k as usize] };
+            let rec = super::OverlapRecord {
+                ratio,
+                ids: [id(a), id(b)],
+                step: self.step,
+            };
+            self.monitor.window_overlap = rec;
+            if rec.ratio > self.monitor.max_overlap.ratio {
+                self.monitor.max_overlap = rec;
+            }
+        }
+        self.monitor.contacts = contacts;
+        if let After::Ab2 { .. } = after {
+            self.after_move(max_dx2, bad);
+        }
+    }
+
+    /// The first half kick and the drift of velocity Verlet, on the pool.
+    fn kick_drift_par<T: Tangential>(&mut self, threads: usize) {
+        let h = 0.5 * self.dt;
+        let dt = self.dt;
+        let bx = self.exit_box;
+        let n = self.grains.len();
+        let len = chunk_len(n, threads);
+        let parts: Vec<Partial> = grain_chunks(&mut self.grains, len)
+            .into_par_iter()
+            .map(|c| {
+                let mut part = Partial::default();
+                for q in 0..c.acc.len() {
+                    let v = c.vel[q] + h * c.acc[q];
+                    let dx = dt * v;
+                    let p = c.pos[q] + dx;
+                    c.vel[q] = v;
+                    c.pos[q] = p;
+                    let dx2 = dx.norm2();
+                    part.bad |= !(dx2 + v.norm2()).is_finite();
+                    part.max_dx2 = part.max_dx2.max(dx2);
+                    if let Some(b) = &bx {
+                        if !b.contains(p) {
+                            part.exits.push((c.k0 + q) as u32);
+                        }
+                    }
+                    if T::ON {
+                        let w = c.omega[q] + h * c.alpha[q];
+                        c.omega[q] = w;
+                        c.angle[q] += dt * w;
+                    }
+                }
+                part
+            })
+            .collect();
+        let mut max_dx2: Real = 0.0;
+        let mut bad = false;
+        for p in parts {
+            max_dx2 = max_dx2.max(p.max_dx2);
+            bad |= p.bad;
+            self.pending_exit.extend_from_slice(&p.exits);
+        }
+        self.after_move(max_dx2, bad);
+    }
+}
