@@ -1,6 +1,8 @@
 //! `granjet job` end to end on a small jet: the HDF5 file's H5MD structure
 //! and contents, and a refused job that writes nothing.
 
+mod common;
+
 use std::path::Path;
 use std::process::Command;
 
@@ -231,4 +233,33 @@ fn growing_energy_stops_a_dissipative_job() {
         err.contains("numerical health") && err.contains("mechanical energy"),
         "{err}"
     );
+}
+
+#[test]
+fn threads_give_identical_products() {
+    // A frictional variant of the small jet, on one and on two threads.
+    let dir = tempfile::tempdir().unwrap();
+    let job = dir.path().join("fric.toml");
+    std::fs::write(&job, SMALL.replace("e = 0.75", "e = 0.75\nmu_p = 0.4")).unwrap();
+    let mut outs = Vec::new();
+    for t in ["1", "2"] {
+        let out = dir.path().join(format!("out{t}"));
+        let o = granjet()
+            .arg("job")
+            .arg(&job)
+            .arg("--out")
+            .arg(&out)
+            .arg("--threads")
+            .arg(t)
+            .arg("--quiet")
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        outs.push(out);
+    }
+    common::assert_same_frames(&outs[0].join("frames.h5"), &outs[1].join("frames.h5"));
+    let tel = |d: &Path| std::fs::read(d.join("telemetry.mcap")).unwrap();
+    assert!(tel(&outs[0]) == tel(&outs[1]), "telemetry differs");
+    let done = |d: &Path| std::fs::read_to_string(d.join("DONE")).unwrap();
+    assert_eq!(done(&outs[0]), done(&outs[1]));
 }
