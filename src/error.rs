@@ -36,6 +36,9 @@ pub enum Error {
     /// Telemetry could not be written.
     #[error("telemetry: {0}")]
     Telemetry(String),
+    /// A command-line value is out of range.
+    #[error("{0}")]
+    Usage(String),
     /// Worker threads could not be started.
     #[error("threads: {0}")]
     Threads(String),

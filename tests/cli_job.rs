@@ -237,13 +237,15 @@ fn growing_energy_stops_a_dissipative_job() {
 
 #[test]
 fn threads_give_identical_products() {
-    // A frictional variant of the small jet, on one and on two threads.
+    // A frictional variant of the small jet, on one and on two threads, and
+    // with a wall-clock checkpoint after every chunk of steps (they must leave
+    // no trace in the products).
     let dir = tempfile::tempdir().unwrap();
     let job = dir.path().join("fric.toml");
     std::fs::write(&job, SMALL.replace("e = 0.75", "e = 0.75\nmu_p = 0.4")).unwrap();
     let mut outs = Vec::new();
-    for t in ["1", "2"] {
-        let out = dir.path().join(format!("out{t}"));
+    for (t, wall) in [("1", "0"), ("2", "0"), ("1", "0.000001")] {
+        let out = dir.path().join(format!("out{t}-{wall}"));
         let o = granjet()
             .arg("job")
             .arg(&job)
@@ -251,15 +253,24 @@ fn threads_give_identical_products() {
             .arg(&out)
             .arg("--threads")
             .arg(t)
+            .arg("--checkpoint-seconds")
+            .arg(wall)
             .arg("--quiet")
             .output()
             .unwrap();
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         outs.push(out);
     }
-    common::assert_same_frames(&outs[0].join("frames.h5"), &outs[1].join("frames.h5"));
-    let tel = |d: &Path| std::fs::read(d.join("telemetry.mcap")).unwrap();
-    assert!(tel(&outs[0]) == tel(&outs[1]), "telemetry differs");
-    let done = |d: &Path| std::fs::read_to_string(d.join("DONE")).unwrap();
-    assert_eq!(done(&outs[0]), done(&outs[1]));
+    let log = std::fs::read_to_string(outs[2].join("log.txt")).unwrap();
+    assert!(
+        log.matches("(wall clock or signal)").count() > 10,
+        "wall-clock checkpoints were taken: {log}"
+    );
+    for other in &outs[1..] {
+        common::assert_same_frames(&outs[0].join("frames.h5"), &other.join("frames.h5"));
+        let tel = |d: &Path| std::fs::read(d.join("telemetry.mcap")).unwrap();
+        assert!(tel(&outs[0]) == tel(other), "telemetry differs");
+        let done = |d: &Path| std::fs::read_to_string(d.join("DONE")).unwrap();
+        assert_eq!(done(&outs[0]), done(other));
+    }
 }

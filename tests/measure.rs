@@ -208,6 +208,7 @@ fn measuring_leaves_the_trajectory_untouched() {
         stop: &stop,
         progress: &|_, _, _| {},
         pool: None,
+        checkpoint_every: None,
     };
     run_in_dir(&spec, &scene, &ctx).unwrap();
     let st: JobState = CheckpointDir::new(out.join("checkpoints"))

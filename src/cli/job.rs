@@ -18,6 +18,10 @@ pub struct JobArgs {
     /// number.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..))]
     threads: u16,
+    /// Also checkpoint after this many wall-clock seconds (besides every
+    /// `output.checkpoint_interval` of simulated time); 0 turns it off.
+    #[arg(long, default_value_t = 900.0)]
+    checkpoint_seconds: f64,
 }
 
 /// Run it.
@@ -28,6 +32,7 @@ pub fn run(a: JobArgs) -> granjet::error::Result<()> {
         granjet::engine::job::RunOptions {
             quiet: a.quiet,
             threads: a.threads as usize,
+            checkpoint_every: super::wall_interval(a.checkpoint_seconds)?,
         },
     )?;
     match o {

@@ -44,3 +44,13 @@ pub fn dispatch(cli: Cli) -> granjet::error::Result<()> {
         Command::Figures(a) => figures::run(a),
     }
 }
+
+/// `--checkpoint-seconds S`: `None` for 0, refused when negative or not finite.
+fn wall_interval(seconds: f64) -> granjet::error::Result<Option<std::time::Duration>> {
+    if !(seconds.is_finite() && seconds >= 0.0) {
+        return Err(granjet::error::Error::Usage(format!(
+            "--checkpoint-seconds {seconds}: give a number of seconds >= 0 (0 turns wall-clock checkpoints off)"
+        )));
+    }
+    Ok((seconds > 0.0).then(|| std::time::Duration::from_secs_f64(seconds)))
+}

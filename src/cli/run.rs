@@ -17,6 +17,10 @@ pub struct RunArgs {
     /// threads in all); the products are bit-identical for any number.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..))]
     threads: u16,
+    /// Also checkpoint after this many wall-clock seconds (besides every
+    /// `output.checkpoint_interval` of simulated time); 0 turns it off.
+    #[arg(long, default_value_t = 900.0)]
+    checkpoint_seconds: f64,
     /// Results directory; jobs go to RESULTS/<campaign>/jobs/<id>/.
     #[arg(long, default_value = "results")]
     results: PathBuf,
@@ -34,6 +38,7 @@ pub fn run(a: RunArgs) -> granjet::error::Result<()> {
         a.jobs,
         a.threads as usize,
         a.quiet,
+        super::wall_interval(a.checkpoint_seconds)?,
     )?;
     eprintln!(
         "{} done, {} interrupted, {} running elsewhere, {} failed",

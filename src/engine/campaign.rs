@@ -44,6 +44,7 @@ pub fn run_campaign(
     jobs: usize,
     threads: usize,
     quiet: bool,
+    checkpoint_every: Option<std::time::Duration>,
 ) -> Result<RunSummary> {
     let root = jobs_dir(results, c);
     std::fs::create_dir_all(&root).map_err(Error::io(&root))?;
@@ -108,7 +109,14 @@ pub fn run_campaign(
                     bar.set_length(steps);
                     bar.set_position(step);
                 };
-                let r = run_one(c, j, &root.join(&j.id), threads, stop, &progress);
+                let r = run_one(
+                    c,
+                    j,
+                    &root.join(&j.id),
+                    (threads, checkpoint_every),
+                    stop,
+                    &progress,
+                );
                 bar.finish_and_clear();
                 bars.remove(&bar);
                 overall.inc(1);
@@ -147,7 +155,7 @@ fn run_one(
     c: &Campaign,
     j: &CampaignJob,
     dir: &Path,
-    threads: usize,
+    (threads, checkpoint_every): (usize, Option<std::time::Duration>),
     stop: &std::sync::atomic::AtomicBool,
     progress: &(dyn Fn(&str, u64, u64) + Sync),
 ) -> Result<Option<Outcome>> {
@@ -173,6 +181,7 @@ fn run_one(
             stop,
             progress,
             pool: pool.as_ref(),
+            checkpoint_every,
         };
         run_in_dir(&j.spec, &scene, &ctx)
     });

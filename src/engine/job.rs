@@ -20,6 +20,9 @@ pub struct RunOptions {
     /// Threads the job's steps run on (0 or 1: serially); the products do
     /// not depend on it.
     pub threads: usize,
+    /// Wall-clock seconds between checkpoints besides the scheduled ones
+    /// (`None`: scheduled only).
+    pub checkpoint_every: Option<std::time::Duration>,
 }
 
 /// A pool of `threads` threads for one job's steps, or `None` for a serial run.
@@ -110,6 +113,7 @@ pub fn run_job(job_path: &Path, out: &Path, opts: RunOptions) -> Result<Outcome>
         stop,
         progress: &progress,
         pool: pool.as_ref(),
+        checkpoint_every: opts.checkpoint_every,
     };
     let started = Instant::now();
     let outcome = run_in_dir(&spec, &scene, &ctx);

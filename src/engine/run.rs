@@ -89,6 +89,10 @@ pub struct RunContext<'a> {
     /// Threads the job's steps run on (`None`: serially). The products are
     /// bit-identical whatever the pool; it is not part of any product.
     pub pool: Option<&'a rayon::ThreadPool>,
+    /// Also write a checkpoint when this much wall-clock time passed since the
+    /// last one (`None`: only at the scheduled steps). Like a checkpoint on a
+    /// signal, it leaves no trace in the products.
+    pub checkpoint_every: Option<std::time::Duration>,
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
@@ -260,6 +264,7 @@ pub fn run_in_dir(spec: &JobSpec, scene: &Scene, ctx: &RunContext) -> Result<Out
         ck.write(&h, st).map_err(ck_err)
     };
     let mut out = Some(open(st.checkpointed_at)?);
+    let mut last_checkpoint = std::time::Instant::now();
     loop {
         let (sink, tel) = out.as_mut().expect("segment open");
         let sys = &mut st.system;
@@ -292,7 +297,10 @@ pub fn run_in_dir(spec: &JobSpec, scene: &Scene, ctx: &RunContext) -> Result<Out
         let stopping = ctx.stop.load(Ordering::SeqCst);
         let scheduled = step % ck_every == 0;
         let fresh = step == st.checkpointed_at;
-        if !fresh && (scheduled || stopping || at_end) {
+        let wall_due = ctx
+            .checkpoint_every
+            .is_some_and(|d| last_checkpoint.elapsed() >= d);
+        if !fresh && (scheduled || stopping || at_end || wall_due) {
             if scheduled {
                 // Recorded in the segment it closes, so a resume never repeats it.
                 let file = format!("ckpt-{step:012}.bin");
@@ -307,9 +315,18 @@ pub fn run_in_dir(spec: &JobSpec, scene: &Scene, ctx: &RunContext) -> Result<Out
             close(sink, tel, st.checkpointed_at)?;
             st.checkpointed_at = step;
             let path = checkpoint(&st)?;
+            last_checkpoint = std::time::Instant::now();
             log(
                 dir,
-                &format!("checkpoint {} at step {step}", path.display()),
+                &format!(
+                    "checkpoint {} at step {step}{}",
+                    path.display(),
+                    if scheduled {
+                        ""
+                    } else {
+                        " (wall clock or signal)"
+                    }
+                ),
             );
             if stopping {
                 return Ok(Outcome::Interrupted { step });
