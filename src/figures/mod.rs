@@ -417,28 +417,8 @@ impl Group {
     }
 }
 
-/// Quantity columns of `meshes.csv` (each as `q_mean` and `q_std`).
-const QUANTITIES: [&str; 19] = [
-    "vx",
-    "vy",
-    "abs_vy",
-    "tg",
-    "sqrt_2tg",
-    "phi",
-    "phi_over_phimax",
-    "sxx",
-    "syy",
-    "sxy",
-    "p",
-    "dxy",
-    "i_t",
-    "i_s",
-    "mu_star",
-    "z",
-    "no_contact",
-    "dxy_over_sqrt_tg",
-    "shear_ratio",
-];
+/// Quantity columns of `meshes.csv` (each as `q_mean` and `q_std`), as the reduce stage writes them.
+const QUANTITIES: [&str; 19] = crate::reduce::QUANTITIES;
 const VX: usize = 0;
 const ABS_VY: usize = 2;
 const TG: usize = 3;
