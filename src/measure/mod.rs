@@ -323,6 +323,17 @@ impl MeshValues {
     }
 }
 
+/// `sgn(Dxy)`, NaN where `Dxy` is 0 or missing (no shear sense, so no `μ*`).
+pub fn shear_sign(dxy: Real) -> Real {
+    if dxy > 0.0 {
+        1.0
+    } else if dxy < 0.0 {
+        -1.0
+    } else {
+        Real::NAN
+    }
+}
+
 /// The per-mesh quantities of `acc`: everything derived from the sums.
 pub fn derive(geo: &MeshGeometry, acc: &Accumulators) -> Vec<MeshValues> {
     let area = geo.mesh_area();
@@ -358,13 +369,7 @@ pub fn derive(geo: &MeshGeometry, acc: &Accumulators) -> Vec<MeshValues> {
             let dxy = 0.5 * (dvy_dx + dvx_dy);
             let mass = if m.n > 0 { m.mass / n } else { Real::NAN };
             let positive = |v: Real| if p > 0.0 { v } else { Real::NAN };
-            let sgn = if dxy > 0.0 {
-                1.0
-            } else if dxy < 0.0 {
-                -1.0
-            } else {
-                Real::NAN
-            };
+            let sgn = shear_sign(dxy);
             out.push(MeshValues {
                 layer: l,
                 bin: b,

@@ -275,13 +275,7 @@ fn quantities(t: &Table, path: &Path) -> Result<Vec<SeedMesh>> {
             let g = |k: usize| r[idx[k]];
             let (vx, vy, tg, phi, sxx, syy, sxy, p, dxy) =
                 (g(0), g(1), g(2), g(3), g(4), g(5), g(6), g(7), g(8));
-            let sgn = if dxy > 0.0 {
-                1.0
-            } else if dxy < 0.0 {
-                -1.0
-            } else {
-                Real::NAN
-            };
+            let sgn = crate::measure::shear_sign(dxy);
             // Grain mass m = 1 and diameter d = 1 (the model's units).
             let q = vec![
                 vx,
