@@ -6,6 +6,7 @@ mod plan;
 mod reduce;
 mod run;
 mod status;
+mod submit;
 
 use clap::{Parser, Subcommand};
 
@@ -31,6 +32,10 @@ enum Command {
     Reduce(reduce::ReduceArgs),
     /// Draw every figure the reduce outputs support (SVG, PNG and the data as CSV).
     Figures(figures::FiguresArgs),
+    /// Hand the jobs neither done nor queued to Slurm as a job array.
+    Submit(submit::SubmitArgs),
+    /// Run one array task's jobs (the script of `granjet submit --slurm` calls it).
+    SlurmTask(submit::TaskArgs),
 }
 
 /// Run the chosen subcommand.
@@ -42,6 +47,8 @@ pub fn dispatch(cli: Cli) -> granjet::error::Result<()> {
         Command::Status(a) => status::run(a),
         Command::Reduce(a) => reduce::run(a),
         Command::Figures(a) => figures::run(a),
+        Command::Submit(a) => submit::run(a),
+        Command::SlurmTask(a) => submit::task(a),
     }
 }
 

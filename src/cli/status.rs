@@ -21,7 +21,10 @@ pub struct StatusArgs {
 /// Run it.
 pub fn run(a: StatusArgs) -> granjet::error::Result<()> {
     let c = Campaign::load(&a.campaign)?;
-    let rows = status(&c, &a.results);
+    let (rows, slurm_note) = status(&c, &a.results);
+    if let Some(n) = &slurm_note {
+        eprintln!("warning: {n}");
+    }
     if a.json {
         println!(
             "{}",
@@ -30,6 +33,7 @@ pub fn run(a: StatusArgs) -> granjet::error::Result<()> {
         return Ok(());
     }
     let mut counts = [0usize; 5];
+    let mut queued = 0;
     println!(
         "{:<16}  {:>5}  {:>5}  {:>5}  state",
         "job id", "phi0", "mu_p", "seed"
@@ -43,19 +47,40 @@ pub fn run(a: StatusArgs) -> granjet::error::Result<()> {
             JobState::Pending => (4, "pending".to_string()),
         };
         counts[k] += 1;
+        let slurm = r.slurm.as_ref().map(|q| {
+            queued += 1;
+            let why = match q.reason.as_str() {
+                "None" | "" => String::new(),
+                w => format!(" ({w})"),
+            };
+            let again = match q.restarts {
+                0 => String::new(),
+                n => format!(", requeued {n}x"),
+            };
+            format!("; Slurm {} {}{why}{again}", q.task, q.state.to_lowercase())
+        });
         println!(
-            "{:<16}  {:>5}  {:>5}  {:>5}  {s}",
-            r.id, r.phi0, r.mu_p, r.seed
+            "{:<16}  {:>5}  {:>5}  {:>5}  {s}{}",
+            r.id,
+            r.phi0,
+            r.mu_p,
+            r.seed,
+            slurm.unwrap_or_default()
         );
     }
     println!(
-        "{} jobs: {} done, {} running, {} partial, {} failed, {} pending",
+        "{} jobs: {} done, {} running, {} partial, {} failed, {} pending{}",
         rows.len(),
         counts[0],
         counts[1],
         counts[2],
         counts[3],
-        counts[4]
+        counts[4],
+        if queued > 0 {
+            format!("; {queued} queued or running in Slurm")
+        } else {
+            String::new()
+        }
     );
     Ok(())
 }

@@ -1,6 +1,10 @@
-//! Job locks: a create-exclusive file holding host and pid, so two
-//! `granjet run` processes never run the same job. A lock whose process is
-//! gone (same host, no such pid) is stale and taken over.
+//! Job locks: a create-exclusive file holding host, pid and, inside a Slurm
+//! job, the Slurm job id, so two processes (local runs or array tasks, on
+//! one machine or on a shared filesystem) never run the same job. A lock is
+//! stale, and taken over, when its process is gone: on this host, no such
+//! pid; on another host, Slurm no longer runs its job (or it is this very
+//! task's earlier, requeued run). A lock from another host without a Slurm
+//! job id cannot be checked and is respected.
 
 use crate::error::{Error, Result};
 use std::io::Write;
@@ -20,13 +24,43 @@ pub struct Holder {
     pub host: String,
     /// Process id.
     pub pid: u32,
+    /// `SLURM_JOB_ID` of the holder, when it ran inside a Slurm job.
+    pub slurm_job: Option<String>,
 }
 
 impl Holder {
-    /// True when the holder is a live process on this host, or on another host
-    /// (which cannot be checked from here).
+    /// The holder of a lock taken by this process now.
+    pub fn me() -> Holder {
+        Holder {
+            host: host(),
+            pid: std::process::id(),
+            slurm_job: std::env::var("SLURM_JOB_ID").ok().filter(|s| !s.is_empty()),
+        }
+    }
+
+    /// True unless the holder is known to be gone.
     pub fn alive(&self) -> bool {
-        self.host != host() || Path::new(&format!("/proc/{}", self.pid)).exists()
+        if self.host == host() {
+            return Path::new(&format!("/proc/{}", self.pid)).exists();
+        }
+        if let Some(job) = &self.slurm_job {
+            if Holder::me().slurm_job.as_ref() == Some(job) {
+                // This task, requeued: its earlier run is over.
+                return false;
+            }
+            if let Some(running) = crate::engine::slurm::job_running(job) {
+                return running;
+            }
+        }
+        true
+    }
+
+    /// `host:pid`, with the Slurm job when there is one.
+    pub fn describe(&self) -> String {
+        match &self.slurm_job {
+            Some(j) => format!("{}:{}, Slurm job {j}", self.host, self.pid),
+            None => format!("{}:{}", self.host, self.pid),
+        }
     }
 }
 
@@ -35,16 +69,20 @@ pub fn holder(path: &Path) -> Option<Holder> {
     let text = std::fs::read_to_string(path).ok()?;
     let mut host = None;
     let mut pid = None;
+    let mut slurm_job = None;
     for l in text.lines() {
         if let Some(h) = l.strip_prefix("host=") {
             host = Some(h.to_string());
         } else if let Some(p) = l.strip_prefix("pid=") {
             pid = p.parse().ok();
+        } else if let Some(j) = l.strip_prefix("slurm_job=") {
+            slurm_job = Some(j.to_string());
         }
     }
     Some(Holder {
         host: host?,
         pid: pid?,
+        slurm_job,
     })
 }
 
@@ -65,7 +103,11 @@ impl Lock {
                 .open(&path)
             {
                 Ok(mut f) => {
-                    let text = format!("host={}\npid={}\n", host(), std::process::id());
+                    let me = Holder::me();
+                    let mut text = format!("host={}\npid={}\n", me.host, me.pid);
+                    if let Some(j) = &me.slurm_job {
+                        text.push_str(&format!("slurm_job={j}\n"));
+                    }
                     f.write_all(text.as_bytes())
                         .and_then(|_| f.sync_all())
                         .map_err(Error::io(&path))?;
@@ -114,5 +156,18 @@ mod tests {
             Lock::acquire(d.path()).unwrap().is_some(),
             "stale lock taken over"
         );
+    }
+
+    #[test]
+    fn slurm_job_id_is_recorded_and_read_back() {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("lock");
+        std::fs::write(&p, "host=node7\npid=12\nslurm_job=4711\n").unwrap();
+        let h = holder(&p).unwrap();
+        assert_eq!(h.slurm_job.as_deref(), Some("4711"));
+        assert_eq!(h.describe(), "node7:12, Slurm job 4711");
+        // Another host and no Slurm job id: nothing can tell it is gone.
+        std::fs::write(&p, "host=node7\npid=12\n").unwrap();
+        assert!(holder(&p).unwrap().alive());
     }
 }

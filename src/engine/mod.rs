@@ -6,4 +6,5 @@ pub mod job;
 pub mod lock;
 pub mod run;
 pub mod signals;
+pub mod slurm;
 pub mod status;

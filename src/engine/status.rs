@@ -1,7 +1,10 @@
-//! The state of a campaign's jobs, read from their directories only.
+//! The state of a campaign's jobs, read from their directories, with Slurm's
+//! view of submitted jobs beside it (from `squeue`, only when the campaign
+//! has submissions).
 
 use crate::campaign::Campaign;
 use crate::engine::cost::JobCost;
+use crate::engine::slurm::QueueEntry;
 use crate::store::checkpoint::CheckpointDir;
 use serde::Serialize;
 use std::path::Path;
@@ -14,7 +17,7 @@ pub enum JobState {
     Done,
     /// A live process holds its lock.
     Running {
-        /// Host and pid of the holder.
+        /// Host and pid of the holder (and its Slurm job).
         holder: String,
     },
     /// Checkpointed, not running.
@@ -45,12 +48,18 @@ pub struct JobStatus {
     /// Its state.
     #[serde(flatten)]
     pub state: JobState,
+    /// Its array task while Slurm has it queued or running.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub slurm: Option<QueueEntry>,
 }
 
-/// The status of every job of `c` under `results`.
-pub fn status(c: &Campaign, results: &Path) -> Vec<JobStatus> {
+/// The status of every job of `c` under `results`, and why Slurm's view is
+/// missing when the campaign has submissions but `squeue` could not be asked.
+pub fn status(c: &Campaign, results: &Path) -> (Vec<JobStatus>, Option<String>) {
     let root = crate::engine::campaign::jobs_dir(results, c);
-    c.jobs
+    let mut queue = crate::engine::slurm::queue_view(results, c);
+    let rows = c
+        .jobs
         .iter()
         .map(|j| {
             let dir = root.join(&j.id);
@@ -59,7 +68,7 @@ pub fn status(c: &Campaign, results: &Path) -> Vec<JobStatus> {
                 JobState::Done
             } else if let Some(h) = lock {
                 JobState::Running {
-                    holder: format!("{}:{}", h.host, h.pid),
+                    holder: h.describe(),
                 }
             } else if let Ok(e) = std::fs::read_to_string(dir.join("FAILED")) {
                 JobState::Failed {
@@ -83,9 +92,11 @@ pub fn status(c: &Campaign, results: &Path) -> Vec<JobStatus> {
                 phi0: j.phi0,
                 mu_p: j.mu_p,
                 state,
+                slurm: queue.jobs.remove(&j.id),
             }
         })
-        .collect()
+        .collect();
+    (rows, queue.unavailable)
 }
 
 /// The step in a checkpoint's file name `ckpt-<step>.bin`.
