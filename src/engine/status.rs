@@ -91,8 +91,9 @@ pub fn status(c: &Campaign, results: &Path) -> (Vec<JobStatus>, Option<String>) 
                 seed: j.seed,
                 phi0: j.phi0,
                 mu_p: j.mu_p,
+                // A done job's task may still run its other jobs: not this one's news.
+                slurm: queue.jobs.remove(&j.id).filter(|_| state != JobState::Done),
                 state,
-                slurm: queue.jobs.remove(&j.id),
             }
         })
         .collect();
