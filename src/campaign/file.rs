@@ -23,6 +23,7 @@ use crate::campaign::id::job_id;
 use crate::dem::jet::Dispersity;
 use crate::error::{Error, Result};
 use crate::math::Real;
+use crate::scene::input::{locate, read_limited, utf8_text};
 use crate::scene::job::{
     default_eta_t_ratio, default_grains, default_kt_ratio, default_r_jet, default_spacing,
     ExitBoxSpec, HealthSpec, IntegratorSpec, JetSpec, JetTestSpec, JobSpec, MaterialSpec,
@@ -33,8 +34,17 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-/// Largest campaign file read (bytes).
+/// Largest campaign file read (bytes): the source's whole study takes under 2 kB.
 pub const MAX_CAMPAIGN_FILE: u64 = 1 << 20;
+
+/// What a campaign file is, for the message refusing a larger one.
+const CAMPAIGN_FILE_LIMIT: &str = "a campaign file (the source's whole study takes under 2 kB)";
+
+/// Most jobs a campaign may expand into (the source's study has 490).
+pub const MAX_JOBS: usize = 100_000;
+
+/// Most values an axis, and most entries `exclude` or `include`, may list.
+pub const MAX_AXIS: usize = 10_000;
 
 /// A campaign file as written.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
@@ -229,37 +239,20 @@ pub struct Campaign {
     pub jobs: Vec<CampaignJob>,
 }
 
-/// Text location of a dotted key path (`axes.phi0`, `materials.soft`), best
-/// effort, for errors found after parsing: the table header `[a.b]` itself,
-/// or the key `b = …` after the header `[a]`.
-fn locate(text: &str, dotted: &str) -> Option<String> {
-    if let Some(i) = text.find(&format!("[{dotted}]")) {
-        return Some(crate::scene::line_col(text, i));
-    }
-    let (header, last) = dotted.rsplit_once('.').unwrap_or(("", dotted));
-    let start = if header.is_empty() {
-        0
-    } else {
-        text.find(&format!("[{header}]"))?
-    };
-    text[start..]
-        .match_indices(last)
-        .map(|(i, _)| start + i)
-        .find(|&i| {
-            let before = text[..i].chars().last();
-            matches!(before, None | Some('\n' | ' ' | '{' | ','))
-                && text[i + last.len()..].trim_start().starts_with('=')
-        })
-        .map(|i| crate::scene::line_col(text, i))
-}
-
 impl Campaign {
     /// Read, check and expand a campaign file. Nothing is written.
     pub fn load(path: &Path) -> Result<Campaign> {
-        let text = crate::scene::read_text(path, MAX_CAMPAIGN_FILE)?;
-        let file: CampaignFile = crate::scene::parse_toml(path, &text)?;
+        let bytes = read_limited(path, MAX_CAMPAIGN_FILE, CAMPAIGN_FILE_LIMIT)?;
+        Self::parse(path, &bytes)
+    }
+
+    /// Parse, check and expand the bytes of a campaign file; `path` names it
+    /// in errors and gives the default name (nothing is read or written).
+    pub fn parse(path: &Path, bytes: &[u8]) -> Result<Campaign> {
+        let text = utf8_text(path, bytes)?;
+        let file: CampaignFile = crate::scene::parse_toml(path, text)?;
         file.expand(path)
-            .map_err(|(field, msg)| Error::input(path, locate(&text, &field), msg))
+            .map_err(|(field, msg)| Error::input(path, locate(text, &field), msg))
     }
 }
 
@@ -293,6 +286,15 @@ fn check_axis<T: PartialEq + std::fmt::Debug>(
 ) -> std::result::Result<(), Fail> {
     if v.is_empty() {
         return Err(fail(field, "the axis is empty; give at least one value"));
+    }
+    if v.len() > MAX_AXIS {
+        return Err(fail(
+            field,
+            format!(
+                "{} values, more than the {MAX_AXIS} an axis may list",
+                v.len()
+            ),
+        ));
     }
     for (i, a) in v.iter().enumerate() {
         if v[..i].contains(a) {
@@ -383,6 +385,27 @@ impl CampaignFile {
                 )),
             }
         };
+        for (field, n) in [("axes.exclude", a.exclude.len()), ("axes.include", a.include.len())] {
+            if n > MAX_AXIS {
+                return Err(fail(
+                    field,
+                    format!("{n} entries, more than the {MAX_AXIS} it may list"),
+                ));
+            }
+        }
+        // Refuse a product too large before building it.
+        let per_mu = a.material.as_ref().map_or(1, Vec::len);
+        let jobs = [a.dispersity.len(), a.mu_p.len(), per_mu, a.phi0.len()]
+            .iter()
+            .fold(1usize, |p, &n| p.saturating_mul(n))
+            .saturating_add(a.include.len())
+            .saturating_mul(a.seeds.len());
+        if jobs > MAX_JOBS {
+            return Err(fail(
+                "axes",
+                format!("the axes make up to {jobs} jobs, more than the {MAX_JOBS} a campaign may have; split it into several campaigns"),
+            ));
+        }
         // The product, in a fixed order.
         let mut points: Vec<(Dispersity, Real, String, Real)> = Vec::new();
         for &d in &a.dispersity {

@@ -10,7 +10,7 @@ use crate::dem::rng::Rng;
 use crate::dem::system::{System, SystemInit};
 use crate::error::{Error, Result};
 use crate::math::{Real, V2};
-use crate::scene::grainlist::GrainList;
+use crate::scene::grainlist::{GrainList, WORST_SHOWN};
 use crate::scene::job::{ExitBoxSpec, JobSpec, SceneSpec};
 use std::path::Path;
 
@@ -108,24 +108,9 @@ impl Scene {
             SceneSpec::Grains(g) => {
                 let file = job_path.parent().unwrap_or(Path::new(".")).join(&g.file);
                 let list = GrainList::load(&file)?;
+                check_overlaps(&list, &file, spec.health.max_overlap)?;
                 let (inits, labels, tethers, bonds, plane) = from_list(&list);
                 let bx = list.header.exit_box.map(exit_box);
-                if let Some(b) = bx {
-                    if let Some((line, g)) = list
-                        .grains
-                        .iter()
-                        .find(|(_, g)| !b.contains(V2::new(g.x, g.y)))
-                    {
-                        return Err(Error::input(
-                            &file,
-                            Some(line.to_string()),
-                            format!(
-                                "grain {} at ({}, {}) starts outside the exit box; move it or widen `header.exit_box`",
-                                g.id, g.x, g.y
-                            ),
-                        ));
-                    }
-                }
                 (inits, labels, tethers, bonds, plane, bx, 0.0, None)
             }
         };
@@ -159,7 +144,12 @@ impl Scene {
             exit_box: bx,
             rng,
         });
-        let worst = system.worst_initial_overlaps(5);
+        // Grain lists are checked above, with their lines; the jet's lattice here.
+        let worst = if jet.is_some() {
+            system.worst_initial_overlaps(5)
+        } else {
+            Vec::new()
+        };
         if let Some(w) = worst.first() {
             if w.0 > spec.health.max_overlap {
                 let list: Vec<String> = worst
@@ -197,6 +187,52 @@ impl Scene {
             steps,
         })
     }
+}
+
+/// Refuse a grain list whose grains overlap at the start by more than
+/// `bound`, naming the worst pairs with their ids and lines.
+fn check_overlaps(list: &GrainList, file: &Path, bound: Real) -> Result<()> {
+    let o = list.overlaps(bound, WORST_SHOWN);
+    if o.over_bound == 0 && o.complete {
+        return Ok(());
+    }
+    let g = &list.grains;
+    let worst: Vec<String> = o
+        .worst
+        .iter()
+        .filter(|w| w.fraction > bound)
+        .map(|w| {
+            let (la, a) = &g[w.a];
+            let pct = 100.0 * w.fraction;
+            match w.b {
+                Some(b) => {
+                    let (lb, b) = &g[b];
+                    format!(
+                        "grains {} (line {la}) and {} (line {lb}) by {pct:.1} %",
+                        a.id, b.id
+                    )
+                }
+                None => format!("grain {} (line {la}) and the plane by {pct:.1} %", a.id),
+            }
+        })
+        .collect();
+    let line = o.worst.first().map(|w| g[w.b.unwrap_or(w.a)].0);
+    let pairs = if o.complete {
+        format!("{} pairs", o.over_bound)
+    } else {
+        format!(
+            "at least {} pairs (the grains are piled up so densely that the search stopped)",
+            o.over_bound
+        )
+    };
+    Err(Error::input(
+        file,
+        line.map(|l| l.to_string()),
+        format!(
+            "grains overlap at the start by more than health.max_overlap = {bound} of the smaller diameter: {pairs}; the worst: {}; separate them (or raise `health.max_overlap` in the job file)",
+            if worst.is_empty() { "none above the bound found yet".to_string() } else { worst.join("; ") }
+        ),
+    ))
 }
 
 type ListParts = (

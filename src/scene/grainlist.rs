@@ -12,11 +12,36 @@ use crate::scene::job::ExitBoxSpec;
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
-use std::io::BufRead;
+use std::io::{BufRead, Read};
 use std::path::Path;
 
-/// Largest grain-list file read (bytes): about three million grains.
-pub const MAX_GRAIN_FILE: u64 = 512 << 20;
+/// Most grains a grain list may hold: 256 times the source's 8000-grain
+/// jet, far more than one core steps in a day.
+pub const MAX_GRAINS: usize = 1 << 21;
+
+/// Most records (grains, tethers and bonds together) of a grain list.
+pub const MAX_RECORDS: usize = 2 * MAX_GRAINS;
+
+/// Longest line (bytes): a record with every field at full precision takes
+/// about 300.
+pub const MAX_LINE: usize = 4096;
+
+/// Largest grain-list file read (bytes), refused before reading: 128 bytes
+/// for each of [`MAX_RECORDS`] records, 512 MiB.
+pub const MAX_GRAIN_FILE: u64 = 128 * MAX_RECORDS as u64;
+
+/// The domain: every grain's centre lies within `|x|, |y| <=` this (d), and
+/// within the exit box if the header gives one.
+pub const MAX_COORD: Real = 1e6;
+
+/// Smallest and largest diameter (d) accepted: a million-fold range of sizes
+/// around the unit grain.
+pub const DIAMETER_RANGE: [Real; 2] = [1e-3, 1e3];
+
+/// How many of the worst initial overlaps an error lists.
+pub const WORST_SHOWN: usize = 5;
+
+const GRAIN_FILE_LIMIT: &str = "a grain list (128 bytes for each of at most 4194304 records: 2097152 grains and their tethers and bonds)";
 
 /// One line of a grain-list file.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
@@ -154,91 +179,183 @@ pub struct GrainList {
     pub tethers: Vec<(usize, TetherLine)>,
     /// Bonds with line numbers.
     pub bonds: Vec<(usize, BondLine)>,
+    /// Line of the header record (0: none).
+    pub header_line: usize,
+}
+
+/// One of the worst initial overlaps of a grain list.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Overlap {
+    /// Overlap as a fraction of the smaller diameter of the two.
+    pub fraction: Real,
+    /// Index in [`GrainList::grains`] of the first grain.
+    pub a: usize,
+    /// Index of the second grain (greater than `a`); `None`: the header's plane.
+    pub b: Option<usize>,
+}
+
+/// The overlaps of a grain list at the start, between grains that interact
+/// (at least one of each pair a jet grain) and of grains with the plane.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Overlaps {
+    /// The worst ones, worst first (ties: by index).
+    pub worst: Vec<Overlap>,
+    /// How many exceed the bound asked for.
+    pub over_bound: usize,
+    /// `false` if the grains are piled up so densely that the search stopped
+    /// early; `worst` is then the worst found until then.
+    pub complete: bool,
+}
+
+/// Why a grain list is too large, for the message.
+fn too_large(path: &Path, len: Option<u64>) -> Error {
+    let size = len.map_or_else(|| "more than that".to_string(), |n| format!("{n} bytes"));
+    Error::input(
+        path,
+        None,
+        format!(
+            "the file is too large ({size}): {GRAIN_FILE_LIMIT} may have at most {MAX_GRAIN_FILE} bytes; check it is the right file, or split the scene"
+        ),
+    )
+}
+
+/// Where a JSON mistake is and what it is, as an error at `line`.
+fn json_error(
+    path: &Path,
+    line: usize,
+    text: &str,
+    lead: usize,
+    e: &serde_json::Error,
+    last: bool,
+) -> Error {
+    let at = Some(format!("{line}:{}", e.column() + lead));
+    if e.is_eof() || (last && !text.ends_with('}')) {
+        let msg = if last {
+            "the line looks truncated: the file ends inside this record (it has no closing `}`), so it was probably cut short while being written or copied; write or copy it again"
+        } else {
+            "the record is incomplete: the line ends before its closing `}`; complete it (one record per line)"
+        };
+        return Error::input(path, at, msg);
+    }
+    let mut msg = e.to_string();
+    // serde_json appends " at line L column C" for its own (single-line) input.
+    if let Some(k) = msg.rfind(" at line ") {
+        msg.truncate(k);
+    }
+    // The key whose value the parser was reading, if any.
+    let off = e.column().saturating_sub(1).min(text.len());
+    let before = text.get(..off).unwrap_or(text);
+    let key = before.rfind(':').and_then(|c| {
+        let k = before[..c].trim_end().strip_suffix('"')?;
+        Some(&k[k.rfind('"')? + 1..])
+    });
+    let value = text.get(off..).unwrap_or("").trim_start();
+    let non_finite = ["NaN", "nan", "Infinity", "-Infinity", "inf", "-inf", "+inf"]
+        .iter()
+        .any(|w| value.starts_with(w));
+    let field = key.map(|k| format!("field `{k}`: ")).unwrap_or_default();
+    let msg = if non_finite {
+        format!("{field}`{}` is not a finite number (JSON has no NaN or infinity); give a finite value", value.split([',', '}', ' ']).next().unwrap_or(value))
+    } else if msg.contains("number out of range") {
+        format!("{field}the number is too large for a 64-bit float (it would be infinite); give a finite value")
+    } else if e.classify() == serde_json::error::Category::Data && !msg.contains("field `") {
+        format!("{field}{msg}")
+    } else {
+        msg
+    };
+    Error::input(path, at, msg)
 }
 
 impl GrainList {
-    /// Read and check a grain-list file.
+    /// Read and check a grain-list file. A file larger than
+    /// [`MAX_GRAIN_FILE`] is refused before anything is read.
     pub fn load(path: &Path) -> Result<Self> {
         let meta = std::fs::metadata(path).map_err(Error::io(path))?;
-        if meta.len() > MAX_GRAIN_FILE {
+        if meta.is_dir() {
             return Err(Error::input(
                 path,
                 None,
-                format!(
-                    "file is {} bytes, more than the {MAX_GRAIN_FILE} bytes a grain list may have; split the scene or check it is the right file",
-                    meta.len()
-                ),
+                "this is a directory, not a grain list; give the file's path",
             ));
+        }
+        if meta.len() > MAX_GRAIN_FILE {
+            return Err(too_large(path, Some(meta.len())));
         }
         let f = std::fs::File::open(path).map_err(Error::io(path))?;
         Self::read(path, std::io::BufReader::new(f))
     }
 
-    /// Parse from a reader; `path` names the source in errors.
-    pub fn read(path: &Path, mut r: impl BufRead) -> Result<Self> {
+    /// Parse and check the bytes of a grain list; `path` names it in errors.
+    pub fn parse(path: &Path, bytes: &[u8]) -> Result<Self> {
+        Self::read(path, bytes)
+    }
+
+    /// Parse from a reader; `path` names the source in errors. At most
+    /// [`MAX_GRAIN_FILE`] bytes and lines of at most [`MAX_LINE`] bytes are
+    /// read, so neither an endless stream nor a line without end is held in memory.
+    pub fn read(path: &Path, r: impl BufRead) -> Result<Self> {
+        let mut r = r.take(MAX_GRAIN_FILE + 1);
         let mut list = GrainList::default();
         let mut buf = Vec::new();
         let mut line_no = 0usize;
+        let mut total = 0u64;
         let mut seen_record = false;
         loop {
             buf.clear();
-            let n = r.read_until(b'\n', &mut buf).map_err(Error::io(path))?;
+            let n = (&mut r)
+                .take(MAX_LINE as u64 + 1)
+                .read_until(b'\n', &mut buf)
+                .map_err(Error::io(path))?;
             if n == 0 {
                 break;
             }
+            total += n as u64;
+            if total > MAX_GRAIN_FILE {
+                return Err(too_large(path, None));
+            }
             line_no += 1;
-            let at = |col: Option<usize>| {
-                Some(match col {
-                    Some(c) => format!("{line_no}:{c}"),
-                    None => line_no.to_string(),
-                })
-            };
-            let text = std::str::from_utf8(&buf).map_err(|e| {
-                Error::input(
-                    path,
-                    at(Some(e.valid_up_to() + 1)),
-                    "not valid UTF-8 text; save the file as UTF-8",
-                )
-            })?;
-            let text = text.trim();
+            let err = |msg: String| Error::input(path, Some(line_no.to_string()), msg);
+            if buf.len() > MAX_LINE {
+                return Err(err(format!(
+                    "the line is longer than {MAX_LINE} bytes, but a record is one short JSON object on one line; is this a grain list?"
+                )));
+            }
+            let last = !buf.ends_with(b"\n");
+            let raw = super::input::utf8_line(path, line_no, &buf)?;
+            let text = raw.trim();
             if text.is_empty() {
                 continue;
             }
-            if !text.ends_with('}') && n == buf.len() && !buf.ends_with(b"\n") {
-                return Err(Error::input(
-                    path,
-                    at(None),
-                    "the file ends in the middle of a line: it was cut short",
-                ));
+            let lead = raw.len() - raw.trim_start().len();
+            if list.grains.len() + list.tethers.len() + list.bonds.len() >= MAX_RECORDS {
+                return Err(err(format!(
+                    "more than {MAX_RECORDS} records: a grain list may hold at most {MAX_GRAINS} grains and {MAX_RECORDS} records in all; split the scene"
+                )));
             }
-            let rec: Line = serde_json::from_str(text).map_err(|e| {
-                let mut msg = e.to_string();
-                // serde_json appends " at line L column C" for its own (single-line) input.
-                if let Some(k) = msg.rfind(" at line ") {
-                    msg.truncate(k);
-                }
-                let hint = if e.is_eof() {
-                    " (the line is incomplete: was the file cut short?)"
-                } else {
-                    ""
-                };
-                Error::input(path, at(Some(e.column())), format!("{msg}{hint}"))
-            })?;
+            let rec: Line = serde_json::from_str(text)
+                .map_err(|e| json_error(path, line_no, text, lead, &e, last))?;
             match rec {
                 Line::Header(h) => {
                     if seen_record {
-                        return Err(Error::input(
-                            path,
-                            at(None),
-                            "`header` must be the first record of the file",
+                        return Err(err(
+                            "`header` must be the first record of the file; move it to the top"
+                                .into(),
                         ));
                     }
                     if h.version != 1 {
-                        return Err(Error::input(path, at(None), format!("header.version = {} is not supported; this granjet reads version 1", h.version)));
+                        return Err(err(format!("field `header.version` = {} is not supported; this granjet reads version 1", h.version)));
                     }
                     list.header = h;
+                    list.header_line = line_no;
                 }
-                Line::Grain(g) => list.grains.push((line_no, g)),
+                Line::Grain(g) => {
+                    if list.grains.len() == MAX_GRAINS {
+                        return Err(err(format!(
+                            "more than {MAX_GRAINS} grains, the most a grain list may hold; split the scene"
+                        )));
+                    }
+                    list.grains.push((line_no, g))
+                }
                 Line::Tether(t) => list.tethers.push((line_no, t)),
                 Line::Bond(b) => list.bonds.push((line_no, b)),
             }
@@ -248,9 +365,10 @@ impl GrainList {
         Ok(list)
     }
 
-    /// Checks across records: ids, sizes, finiteness, references.
+    /// Checks across records: ids, sizes, finiteness, the domain, references.
     fn check(&self, path: &Path) -> Result<()> {
         let err = |line: usize, msg: String| Error::input(path, Some(line.to_string()), msg);
+        let fin = |v: &[Real]| v.iter().all(|x| x.is_finite());
         if self.grains.is_empty() {
             return Err(Error::input(
                 path,
@@ -258,13 +376,34 @@ impl GrainList {
                 "no `grain` record: a grain list needs at least one grain",
             ));
         }
-        let mut seen: HashMap<u64, usize> = HashMap::new();
-        for (line, g) in &self.grains {
-            if let Some(first) = seen.insert(g.id, *line) {
+        let hl = self.header_line.max(1);
+        if let Some(b) = self.header.exit_box {
+            if !(fin(&[b.x_min, b.x_max, b.y_abs_max]) && b.x_min < b.x_max && b.y_abs_max > 0.0)
+            {
+                return Err(err(hl, format!(
+                    "field `header.exit_box` = (x_min {}, x_max {}, y_abs_max {}) must be finite with x_min < x_max and y_abs_max > 0",
+                    b.x_min, b.x_max, b.y_abs_max
+                )));
+            }
+        }
+        if let Some(p) = self.header.plane {
+            let n = V2::new(p.normal[0], p.normal[1]);
+            if !(n.is_finite() && n.norm() > 0.0 && fin(&p.point)) {
                 return Err(err(
-                    *line,
+                    hl,
+                    "field `header.plane`: `normal` must be a finite non-zero vector and `point` finite".into(),
+                ));
+            }
+        }
+        let [dmin, dmax] = DIAMETER_RANGE;
+        let mut seen: HashMap<u64, usize> = HashMap::with_capacity(self.grains.len());
+        for (line, g) in &self.grains {
+            let line = *line;
+            if let Some(first) = seen.insert(g.id, line) {
+                return Err(err(
+                    line,
                     format!(
-                        "grain id {} is used again (first on line {first}); ids must be unique",
+                        "field `id`: grain id {} is used again (first on line {first}); ids must be unique: renumber one of them",
                         g.id
                     ),
                 ));
@@ -278,34 +417,65 @@ impl GrainList {
             ] {
                 if !v.is_finite() {
                     return Err(err(
-                        *line,
-                        format!("grain {}: `{name}` = {v} is not finite", g.id),
+                        line,
+                        format!("grain {}: field `{name}` = {v} is not finite; give a finite value", g.id),
                     ));
                 }
             }
-            if !(g.diameter.is_finite() && g.diameter > 0.0) {
+            for (name, v) in [("x", g.x), ("y", g.y)] {
+                if v.abs() > MAX_COORD {
+                    return Err(err(
+                        line,
+                        format!(
+                            "grain {}: field `{name}` = {v} is outside the domain |x|, |y| <= {MAX_COORD:e} d; move the grain (lengths are in grain diameters)",
+                            g.id
+                        ),
+                    ));
+                }
+            }
+            if let Some(b) = self.header.exit_box {
+                if !(g.x >= b.x_min && g.x <= b.x_max && g.y.abs() <= b.y_abs_max) {
+                    return Err(err(
+                        line,
+                        format!(
+                            "grain {} at ({}, {}) starts outside the exit box (x from {} to {}, |y| <= {}, header on line {hl}), so it would leave at once; move it or widen `header.exit_box`",
+                            g.id, g.x, g.y, b.x_min, b.x_max, b.y_abs_max
+                        ),
+                    ));
+                }
+            }
+            if !(g.diameter > 0.0) {
                 return Err(err(
-                    *line,
+                    line,
                     format!(
-                        "grain {}: `diameter` = {} must be a finite number > 0",
+                        "grain {}: field `diameter` = {} must be > 0; give the grain's diameter (in d)",
+                        g.id, g.diameter
+                    ),
+                ));
+            }
+            if !(g.diameter >= dmin && g.diameter <= dmax) {
+                return Err(err(
+                    line,
+                    format!(
+                        "grain {}: field `diameter` = {} is outside the accepted range {dmin} to {dmax} (in d, the unit grain's diameter); check the units",
                         g.id, g.diameter
                     ),
                 ));
             }
             if !(g.mass.is_finite() && g.mass > 0.0) {
                 return Err(err(
-                    *line,
+                    line,
                     format!(
-                        "grain {}: `mass` = {} must be a finite number > 0",
+                        "grain {}: field `mass` = {} must be a finite number > 0; give the grain's mass (in m)",
                         g.id, g.mass
                     ),
                 ));
             }
             if let Some(f) = g.body_force {
-                if !(f[0].is_finite() && f[1].is_finite()) {
+                if !fin(&f) {
                     return Err(err(
-                        *line,
-                        format!("grain {}: `body_force` is not finite", g.id),
+                        line,
+                        format!("grain {}: field `body_force` is not finite; give finite components", g.id),
                     ));
                 }
             }
@@ -316,56 +486,171 @@ impl GrainList {
             } else {
                 Err(err(
                     line,
-                    format!("{what} refers to grain {id}, which is not in the file"),
+                    format!("{what} refers to grain {id}, which is not in the file; add that grain or fix the id"),
+                ))
+            }
+        };
+        let springs = |line: usize, what: &str, k: Real, eta: Real| -> Result<()> {
+            if fin(&[k, eta]) && k >= 0.0 && eta >= 0.0 {
+                Ok(())
+            } else {
+                Err(err(
+                    line,
+                    format!("{what}: fields `k` = {k} and `eta` = {eta} must be finite and >= 0"),
                 ))
             }
         };
         for (line, t) in &self.tethers {
-            known(*line, t.grain, "tether")?;
-            if !(t.k.is_finite() && t.k >= 0.0 && t.eta.is_finite() && t.eta >= 0.0) {
-                return Err(err(
-                    *line,
-                    "tether: `k` and `eta` must be finite and >= 0".into(),
-                ));
-            }
+            known(*line, t.grain, "tether: field `grain`")?;
+            springs(*line, "tether", t.k, t.eta)?;
             if let Some(a) = t.anchor {
-                if !(a[0].is_finite() && a[1].is_finite()) {
-                    return Err(err(*line, "tether: `anchor` is not finite".into()));
+                if !fin(&a) {
+                    return Err(err(*line, "tether: field `anchor` is not finite; give finite coordinates".into()));
                 }
             }
         }
         for (line, b) in &self.bonds {
-            known(*line, b.a, "bond")?;
-            known(*line, b.b, "bond")?;
+            known(*line, b.a, "bond: field `a`")?;
+            known(*line, b.b, "bond: field `b`")?;
             if b.a == b.b {
-                return Err(err(*line, format!("bond joins grain {} to itself", b.a)));
-            }
-            if !(b.k.is_finite() && b.k >= 0.0 && b.eta.is_finite() && b.eta >= 0.0) {
                 return Err(err(
                     *line,
-                    "bond: `k` and `eta` must be finite and >= 0".into(),
+                    format!("bond joins grain {} to itself; `a` and `b` must be two grains", b.a),
                 ));
             }
+            springs(*line, "bond", b.k, b.eta)?;
             if let Some(r) = b.rest {
                 if !(r.is_finite() && r > 0.0) {
                     return Err(err(
                         *line,
-                        format!("bond: `rest` = {r} must be finite and > 0"),
+                        format!("bond: field `rest` = {r} must be finite and > 0"),
                     ));
                 }
             }
         }
-        if let Some(p) = self.header.plane {
-            let n = V2::new(p.normal[0], p.normal[1]);
-            if !(n.is_finite() && n.norm() > 0.0 && p.point.iter().all(|v| v.is_finite())) {
-                return Err(Error::input(
-                    path,
-                    Some("1".into()),
-                    "header.plane: `normal` must be a finite non-zero vector and `point` finite",
-                ));
+        Ok(())
+    }
+
+    /// The overlaps at the start of a checked list: the `k` worst, and how
+    /// many exceed `bound` (a fraction of the smaller diameter). A cell list
+    /// per size class (cells of side `2^l`, holding the grains of diameter
+    /// in `(2^(l-1), 2^l]`, jet and other grains apart) finds them in time
+    /// linear in the number of grains for any mixture of sizes: each grain
+    /// looks at the 3 × 3 cells around it in the grid of its own and every
+    /// larger class. Grains piled up far beyond any real packing stop the
+    /// search early (see [`Overlaps::complete`]).
+    pub fn overlaps(&self, bound: Real, k: usize) -> Overlaps {
+        struct Class {
+            jet: bool,
+            side: Real,
+            /// `(cell x, cell y, index)`, sorted.
+            cells: Vec<(i64, i64, usize)>,
+        }
+        let g = &self.grains;
+        let cell = |v: Real, side: Real| (v / side).floor() as i64;
+        let mut by_class: std::collections::BTreeMap<(i32, bool), Vec<usize>> = Default::default();
+        for (i, (_, gr)) in g.iter().enumerate() {
+            let level = gr.diameter.log2().ceil().clamp(-64.0, 64.0) as i32;
+            by_class
+                .entry((level, gr.kind == Kind::Jet))
+                .or_default()
+                .push(i);
+        }
+        let classes: Vec<Class> = by_class
+            .into_iter()
+            .map(|((level, jet), members)| {
+                let side = (2.0 as Real).powi(level);
+                let mut cells: Vec<(i64, i64, usize)> = members
+                    .into_iter()
+                    .map(|i| (cell(g[i].1.x, side), cell(g[i].1.y, side), i))
+                    .collect();
+                cells.sort_unstable();
+                Class { jet, side, cells }
+            })
+            .collect();
+        let n = g.len();
+        let (max_candidates, max_touching) = (4096 * n + 1_000_000, 64 * n + 1024);
+        let (mut candidates, mut touching) = (0usize, 0usize);
+        let mut out = Overlaps {
+            complete: true,
+            ..Default::default()
+        };
+        let note = |o: Overlap, out: &mut Overlaps| {
+            if o.fraction > bound {
+                out.over_bound += 1;
+            }
+            let key = |o: &Overlap| (o.a, o.b.map_or(usize::MAX, |b| b));
+            let pos = out.worst.partition_point(|w| {
+                w.fraction > o.fraction || (w.fraction == o.fraction && key(w) < key(&o))
+            });
+            if pos < k {
+                out.worst.insert(pos, o);
+                out.worst.truncate(k);
+            }
+        };
+        'search: for (ia, ca) in classes.iter().enumerate() {
+            for (ib, cb) in classes.iter().enumerate().skip(ia) {
+                if !(ca.jet || cb.jet) {
+                    continue;
+                }
+                for &(_, _, a) in &ca.cells {
+                    let ga = &g[a].1;
+                    let (cx, cy) = (cell(ga.x, cb.side), cell(ga.y, cb.side));
+                    for qx in [cx.saturating_sub(1), cx, cx.saturating_add(1)] {
+                        let lo = cb
+                            .cells
+                            .partition_point(|c| (c.0, c.1) < (qx, cy.saturating_sub(1)));
+                        let hi = cb
+                            .cells
+                            .partition_point(|c| (c.0, c.1) <= (qx, cy.saturating_add(1)));
+                        for &(_, _, b) in &cb.cells[lo..hi] {
+                            if ia == ib && b <= a {
+                                continue;
+                            }
+                            candidates += 1;
+                            let gb = &g[b].1;
+                            let dist = V2::new(ga.x - gb.x, ga.y - gb.y).norm();
+                            let delta = 0.5 * (ga.diameter + gb.diameter) - dist;
+                            if delta > 0.0 {
+                                touching += 1;
+                                let (a, b) = (a.min(b), a.max(b));
+                                note(
+                                    Overlap {
+                                        fraction: delta / ga.diameter.min(gb.diameter),
+                                        a,
+                                        b: Some(b),
+                                    },
+                                    &mut out,
+                                );
+                            }
+                        }
+                    }
+                    if candidates > max_candidates || touching > max_touching {
+                        out.complete = false;
+                        break 'search;
+                    }
+                }
             }
         }
-        Ok(())
+        if let Some(p) = self.header.plane {
+            let nrm = V2::new(p.normal[0], p.normal[1]);
+            let nrm = (1.0 / nrm.norm()) * nrm;
+            let pt = V2::new(p.point[0], p.point[1]);
+            for (a, (_, gr)) in g.iter().enumerate() {
+                let delta = 0.5 * gr.diameter - (V2::new(gr.x, gr.y) - pt).dot(nrm);
+                if delta > 0.0 {
+                    note(
+                        Overlap {
+                            fraction: delta / gr.diameter,
+                            a,
+                            b: None,
+                        },
+                        &mut out,
+                    );
+                }
+            }
+        }
+        out
     }
 }
 
@@ -407,12 +692,12 @@ mod tests {
         assert!(read(&bad)
             .unwrap_err()
             .to_string()
-            .contains("g.jsonl:4: grain 2: `mass` = -1"));
+            .contains("g.jsonl:4: grain 2: field `mass` = -1"));
         let missing = TWO.replace("\"b\": 2", "\"b\": 9");
         assert!(read(&missing)
             .unwrap_err()
             .to_string()
-            .contains("g.jsonl:5: bond refers to grain 9"));
+            .contains("g.jsonl:5: bond: field `b` refers to grain 9"));
         let cut = &TWO[..TWO.len() - 20];
         let e = read(cut).unwrap_err().to_string();
         assert!(e.starts_with("g.jsonl:5") && e.contains("cut short"), "{e}");

@@ -12,8 +12,11 @@ use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
-/// Largest job file read (bytes).
+/// Largest job file read (bytes): a job file is a few hundred bytes of settings.
 pub const MAX_JOB_FILE: u64 = 1 << 20;
+
+/// What a job file is, for the message refusing a larger one.
+const JOB_FILE_LIMIT: &str = "a job file (a few hundred bytes of settings)";
 
 /// One job: a scene, its material and how to run and record it.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
@@ -479,9 +482,23 @@ pub const MAX_DT_OVER_TC: Real = 0.1;
 impl JobSpec {
     /// Read and validate a job file. Nothing is written.
     pub fn load(path: &Path) -> Result<Self> {
-        let text = super::read_text(path, MAX_JOB_FILE)?;
-        let spec: JobSpec = super::parse_toml(path, &text)?;
-        spec.validate().map_err(|m| Error::input(path, None, m))?;
+        let bytes = super::input::read_limited(path, MAX_JOB_FILE, JOB_FILE_LIMIT)?;
+        Self::parse(path, &bytes)
+    }
+
+    /// Parse and validate the bytes of a job file; `path` names it in errors
+    /// (and nothing is read from or written to it).
+    pub fn parse(path: &Path, bytes: &[u8]) -> Result<Self> {
+        let text = super::input::utf8_text(path, bytes)?;
+        let spec: JobSpec = super::parse_toml(path, text)?;
+        spec.validate().map_err(|m| {
+            // The message names the field as `field `a.b``: find its line.
+            let at = m
+                .split_once("field `")
+                .and_then(|(_, rest)| rest.split_once('`'))
+                .and_then(|(f, _)| super::input::locate(text, f));
+            Error::input(path, at, m)
+        })?;
         Ok(spec)
     }
 
@@ -540,6 +557,13 @@ impl JobSpec {
             }
             if j.grains == 0 {
                 return Err("field `scene.jet.grains` must be at least 1".into());
+            }
+            if j.grains > crate::scene::grainlist::MAX_GRAINS {
+                return Err(format!(
+                    "field `scene.jet.grains` = {} is more than {}, the most grains a scene may hold",
+                    j.grains,
+                    crate::scene::grainlist::MAX_GRAINS
+                ));
             }
             fin_pos("scene.jet.r_jet", j.r_jet)?;
             if j.r_jet < 1.0 {

@@ -3,6 +3,7 @@
 
 pub mod build;
 pub mod grainlist;
+pub mod input;
 pub mod job;
 pub mod schema;
 
@@ -19,14 +20,58 @@ pub fn line_col(text: &str, offset: usize) -> String {
 }
 
 /// Deserialize a TOML document, reporting the dotted field path and the
-/// line and column of a mistake.
+/// line and column of a mistake. A `nan` or `inf` anywhere is refused with
+/// its field and place: no setting of a job or campaign may be infinite.
 pub fn parse_toml<T: serde::de::DeserializeOwned>(path: &Path, text: &str) -> Result<T> {
-    let de = toml::de::Deserializer::parse(text).map_err(|e| toml_error(path, text, &e, ""))?;
+    let root = toml::de::DeTable::parse(text).map_err(|e| toml_error(path, text, &e, ""))?;
+    let mut bad = None;
+    for (k, v) in root.get_ref().iter() {
+        non_finite(k.get_ref(), v, &mut bad);
+    }
+    if let Some((start, field, value)) = bad {
+        return Err(Error::input(
+            path,
+            Some(line_col(text, start)),
+            format!("field `{field}`: `{value}` is not a finite number; give a finite value"),
+        ));
+    }
+    let de = toml::de::Deserializer::from(root);
     serde_path_to_error::deserialize(de).map_err(|e| {
         let field = e.path().to_string();
         let field = if field == "." { String::new() } else { field };
         toml_error(path, text, e.inner(), &field)
     })
+}
+
+/// The first (in the text) float of `v` that is NaN or infinite, as
+/// `(offset, dotted field, written value)`.
+fn non_finite(
+    field: &str,
+    v: &toml::Spanned<toml::de::DeValue<'_>>,
+    first: &mut Option<(usize, String, String)>,
+) {
+    use toml::de::DeValue;
+    match v.get_ref() {
+        DeValue::Float(f) => {
+            let s = f.as_str();
+            let finite = s.parse::<f64>().map(f64::is_finite).unwrap_or(false);
+            let start = v.span().start;
+            if !finite && first.as_ref().is_none_or(|b| start < b.0) {
+                *first = Some((start, field.to_string(), s.to_string()));
+            }
+        }
+        DeValue::Array(a) => {
+            for (k, x) in a.into_iter().enumerate() {
+                non_finite(&format!("{field}[{k}]"), x, first);
+            }
+        }
+        DeValue::Table(t) => {
+            for (k, x) in t.iter() {
+                non_finite(&format!("{field}.{}", k.get_ref()), x, first);
+            }
+        }
+        _ => {}
+    }
 }
 
 fn toml_error(path: &Path, text: &str, e: &toml::de::Error, field: &str) -> Error {
@@ -39,28 +84,9 @@ fn toml_error(path: &Path, text: &str, e: &toml::de::Error, field: &str) -> Erro
     Error::input(path, location, message)
 }
 
-/// Read a whole text file, refusing files that are too large or not UTF-8.
-pub fn read_text(path: &Path, max_bytes: u64) -> Result<String> {
-    let meta = std::fs::metadata(path).map_err(Error::io(path))?;
-    if meta.len() > max_bytes {
-        return Err(Error::input(
-            path,
-            None,
-            format!(
-                "file is {} bytes, more than the {} bytes this kind of file may have; is it the right file?",
-                meta.len(),
-                max_bytes
-            ),
-        ));
-    }
-    let bytes = std::fs::read(path).map_err(Error::io(path))?;
-    String::from_utf8(bytes).map_err(|e| {
-        let off = e.utf8_error().valid_up_to();
-        let text = String::from_utf8_lossy(&e.as_bytes()[..off]).into_owned();
-        Error::input(
-            path,
-            Some(line_col(&text, off)),
-            "not valid UTF-8 text; save the file as UTF-8",
-        )
-    })
+/// Read a whole text file of at most `max_bytes` (`what` says what kind of
+/// file it is and why that is its limit), refusing anything else than UTF-8.
+pub fn read_text(path: &Path, max_bytes: u64, what: &str) -> Result<String> {
+    let bytes = input::read_limited(path, max_bytes, what)?;
+    input::utf8_text(path, &bytes).map(str::to_owned)
 }
