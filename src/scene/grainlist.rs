@@ -722,4 +722,100 @@ mod tests {
             .to_string();
         assert!(e.starts_with("g.jsonl:2:") && e.contains("UTF-8"), "{e}");
     }
+
+    /// The overlaps of `list` by looking at every pair.
+    fn brute(list: &GrainList, bound: Real) -> (Vec<(u64, u64, Real)>, usize) {
+        let g = &list.grains;
+        let mut all = Vec::new();
+        for a in 0..g.len() {
+            for b in a + 1..g.len() {
+                let (p, q) = (&g[a].1, &g[b].1);
+                if p.kind != Kind::Jet && q.kind != Kind::Jet {
+                    continue;
+                }
+                let d = V2::new(p.x - q.x, p.y - q.y).norm();
+                let delta = 0.5 * (p.diameter + q.diameter) - d;
+                if delta > 0.0 {
+                    all.push((a, b, delta / p.diameter.min(q.diameter)));
+                }
+            }
+        }
+        let over = all.iter().filter(|o| o.2 > bound).count();
+        all.sort_by(|x, y| y.2.total_cmp(&x.2).then((x.0, x.1).cmp(&(y.0, y.1))));
+        let ids = all
+            .iter()
+            .map(|&(a, b, f)| (g[a].1.id, g[b].1.id, f))
+            .collect();
+        (ids, over)
+    }
+
+    #[test]
+    fn overlaps_match_every_pair_for_mixed_sizes_and_kinds() {
+        // Sizes over five size classes, three kinds, a crowded square: the
+        // cell list finds exactly the pairs a look at every pair finds.
+        let mut rng = crate::dem::rng::Rng::new(7);
+        let mut uniform = move || (rng.next_u64() >> 11) as Real / (1u64 << 53) as Real;
+        let mut rng = crate::dem::rng::Rng::new(8);
+        for round in 0..20 {
+            let n = 150 + 10 * round;
+            let mut text = String::new();
+            for id in 0..n {
+                let d = [0.1, 0.3, 0.8, 1.0, 2.5][(rng.next_u64() % 5) as usize];
+                let kind = ["jet", "jet", "wall", "fixed"][(rng.next_u64() % 4) as usize];
+                let x = 12.0 * uniform() - 6.0;
+                let y = 12.0 * uniform() - 6.0;
+                text += &format!("{{\"grain\": {{\"id\": {id}, \"x\": {x}, \"y\": {y}, \"diameter\": {d}, \"mass\": 1, \"kind\": \"{kind}\"}}}}\n");
+            }
+            let list = read(&text).unwrap();
+            let (all, over) = brute(&list, 0.2);
+            let o = list.overlaps(0.2, WORST_SHOWN);
+            assert!(o.complete);
+            assert_eq!(o.over_bound, over, "round {round}");
+            assert!(over > WORST_SHOWN, "round {round}: too few overlaps to test");
+            let got: Vec<(u64, u64, Real)> = o
+                .worst
+                .iter()
+                .map(|w| (list.grains[w.a].1.id, list.grains[w.b.unwrap()].1.id, w.fraction))
+                .collect();
+            assert_eq!(got, all[..WORST_SHOWN].to_vec(), "round {round}");
+        }
+    }
+
+    #[test]
+    fn a_pile_stops_the_overlap_search() {
+        // Many jet grains on one spot: every pair overlaps fully; the search
+        // stops at its budget instead of looking at all n²/2 pairs.
+        let mut text = String::new();
+        for id in 0..3000 {
+            text += &format!("{{\"grain\": {{\"id\": {id}, \"x\": 1, \"y\": 2, \"diameter\": 1, \"mass\": 1, \"kind\": \"jet\"}}}}\n");
+        }
+        let o = read(&text).unwrap().overlaps(0.2, WORST_SHOWN);
+        assert!(!o.complete);
+        assert!(o.over_bound > 64 * 3000 && o.over_bound < 3000 * 2999 / 2);
+        assert_eq!(o.worst[0].fraction, 1.0);
+    }
+
+    #[test]
+    fn the_plane_counts() {
+        let t = "{\"header\": {\"version\": 1, \"plane\": {\"point\": [0, 0], \"normal\": [0, 2]}}}\n{\"grain\": {\"id\": 5, \"x\": 0, \"y\": 0.25, \"diameter\": 1, \"mass\": 1, \"kind\": \"jet\"}}\n";
+        let o = read(t).unwrap().overlaps(0.2, WORST_SHOWN);
+        assert_eq!((o.over_bound, o.worst.len()), (1, 1));
+        assert_eq!(o.worst[0].b, None);
+        assert!((o.worst[0].fraction - 0.25).abs() < 1e-12);
+    }
+
+    #[test]
+    fn limits_and_truncation() {
+        let long = format!("{}\n", " ".repeat(MAX_LINE + 1));
+        let e = read(&long).unwrap_err().to_string();
+        assert!(e.starts_with("g.jsonl:1: the line is longer than 4096"), "{e}");
+        let e = read(&TWO[..TWO.len() - 3]).unwrap_err().to_string();
+        assert!(e.starts_with("g.jsonl:5:") && e.contains("looks truncated"), "{e}");
+        // A complete last record without its newline is fine.
+        assert_eq!(read(TWO.trim_end()).unwrap().bonds.len(), 1);
+        let e = read(&TWO.replace("\"x\": 2", "\"x\": -1e7"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("g.jsonl:4: grain 2: field `x` = -10000000 is outside the domain"), "{e}");
+    }
 }
