@@ -316,6 +316,10 @@ impl GrainList {
             line_no += 1;
             let err = |msg: String| Error::input(path, Some(line_no.to_string()), msg);
             if buf.len() > MAX_LINE {
+                if line_no == 1 && (buf.starts_with(b"\xFF\xFE") || buf.starts_with(b"\xFE\xFF")) {
+                    // A UTF-16 file is one long line to a UTF-8 reader: say what it is.
+                    super::input::utf8_line(path, 1, &buf[..2])?;
+                }
                 return Err(err(format!(
                     "the line is longer than {MAX_LINE} bytes, but a record is one short JSON object on one line; is this a grain list?"
                 )));
