@@ -24,7 +24,11 @@ fn replay<T>(
     parse: impl Fn(&Path, &[u8]) -> granjet::error::Result<T>,
 ) -> (usize, usize) {
     let files = corpus(target);
-    assert!(files.len() >= 20, "{target}: corpus has {} inputs", files.len());
+    assert!(
+        files.len() >= 20,
+        "{target}: corpus has {} inputs",
+        files.len()
+    );
     let (mut ok, mut err) = (0, 0);
     for f in &files {
         let bytes = std::fs::read(f).unwrap();

@@ -6,7 +6,8 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-const JOB: &str = "[scene.grains]\nfile = \"grains.jsonl\"\n[material]\ntc = 0.1\ne = 0.75\n[run]\nt_end = 0.5\n";
+const JOB: &str =
+    "[scene.grains]\nfile = \"grains.jsonl\"\n[material]\ntc = 0.1\ne = 0.75\n[run]\nt_end = 0.5\n";
 
 /// Grain `id` at `(x, y)` of diameter `d`.
 fn grain(id: u64, x: f64, y: f64, d: f64) -> String {
@@ -58,7 +59,11 @@ fn refused(files: &[(&str, &[u8])], args: &[&str]) -> Refused {
         .output()
         .unwrap();
     let msg = String::from_utf8_lossy(&o.stderr).into_owned();
-    assert_eq!(o.status.code(), Some(1), "exit code (101 is a panic): {msg}");
+    assert_eq!(
+        o.status.code(),
+        Some(1),
+        "exit code (101 is a panic): {msg}"
+    );
     assert_eq!(listing(dir.path()), before, "something was written");
     Refused { msg }
 }
@@ -120,11 +125,31 @@ fn overlapping_grains_name_the_worst_pairs() {
 fn zero_or_negative_size_or_mass() {
     let g = good();
     for (from, to, field) in [
-        ("\"diameter\": 1,", "\"diameter\": 0,", "field `diameter` = 0 must be > 0"),
-        ("\"diameter\": 1,", "\"diameter\": -0.5,", "field `diameter` = -0.5 must be > 0"),
-        ("\"mass\": 1,", "\"mass\": 0,", "field `mass` = 0 must be a finite number > 0"),
-        ("\"mass\": 1,", "\"mass\": -2,", "field `mass` = -2 must be a finite number > 0"),
-        ("\"diameter\": 1,", "\"diameter\": 5000,", "field `diameter` = 5000 is outside the accepted range 0.001 to 1000"),
+        (
+            "\"diameter\": 1,",
+            "\"diameter\": 0,",
+            "field `diameter` = 0 must be > 0",
+        ),
+        (
+            "\"diameter\": 1,",
+            "\"diameter\": -0.5,",
+            "field `diameter` = -0.5 must be > 0",
+        ),
+        (
+            "\"mass\": 1,",
+            "\"mass\": 0,",
+            "field `mass` = 0 must be a finite number > 0",
+        ),
+        (
+            "\"mass\": 1,",
+            "\"mass\": -2,",
+            "field `mass` = -2 must be a finite number > 0",
+        ),
+        (
+            "\"diameter\": 1,",
+            "\"diameter\": 5000,",
+            "field `diameter` = 5000 is outside the accepted range 0.001 to 1000",
+        ),
     ] {
         // Spoil grain 6, on line 7.
         let line = g.lines().nth(6).unwrap();
@@ -139,11 +164,18 @@ fn nan_or_inf_in_a_grain_field() {
     let line = g.lines().nth(4).unwrap(); // grain 4, line 5
     for (value, words) in [
         ("NaN", &["field `y`", "`NaN` is not a finite number"][..]),
-        ("Infinity", &["field `y`", "`Infinity` is not a finite number"]),
+        (
+            "Infinity",
+            &["field `y`", "`Infinity` is not a finite number"],
+        ),
         ("-inf", &["field `y`", "not a finite number"]),
         ("1e999", &["field `y`", "too large for a 64-bit float"]),
     ] {
-        let bad = g.replacen(line, &line.replacen("\"y\": 0", &format!("\"y\": {value}"), 1), 1);
+        let bad = g.replacen(
+            line,
+            &line.replacen("\"y\": 0", &format!("\"y\": {value}"), 1),
+            1,
+        );
         job_refused(bad.as_bytes()).assert("grains.jsonl:5:", words);
     }
 }
@@ -152,12 +184,22 @@ fn nan_or_inf_in_a_grain_field() {
 fn nan_or_inf_in_job_and_campaign_files() {
     let job = JOB.replace("t_end = 0.5", "t_end = nan");
     refused(
-        &[("job.toml", job.as_bytes()), ("grains.jsonl", good().as_bytes())],
+        &[
+            ("job.toml", job.as_bytes()),
+            ("grains.jsonl", good().as_bytes()),
+        ],
         &["job", "job.toml", "--out", "out"],
     )
-    .assert("job.toml:7:9: ", &["field `run.t_end`", "`nan` is not a finite number"]);
+    .assert(
+        "job.toml:7:9: ",
+        &["field `run.t_end`", "`nan` is not a finite number"],
+    );
     let camp = CAMPAIGN.replace("phi0 = [0.5, 0.9]", "phi0 = [0.5, -inf]");
-    refused(&[("c.toml", camp.as_bytes())], &["run", "c.toml", "--results", "res"]).assert(
+    refused(
+        &[("c.toml", camp.as_bytes())],
+        &["run", "c.toml", "--results", "res"],
+    )
+    .assert(
         "c.toml:10:14: ",
         &["field `axes.phi0[1]`", "`-inf` is not a finite number"],
     );
@@ -170,7 +212,11 @@ fn a_grain_outside_the_domain() {
     let far = g.replacen(line, &line.replacen("\"x\": 3", "\"x\": 2e6", 1), 1);
     job_refused(far.as_bytes()).assert(
         "grains.jsonl:4: grain 3: ",
-        &["field `x` = 2000000", "outside the domain", "move the grain"],
+        &[
+            "field `x` = 2000000",
+            "outside the domain",
+            "move the grain",
+        ],
     );
     let boxed = g.replacen(
         "{\"version\": 1}",
@@ -180,7 +226,11 @@ fn a_grain_outside_the_domain() {
     let out = boxed.replacen(line, &line.replacen("\"x\": 3", "\"x\": 4.5", 1), 1);
     job_refused(out.as_bytes()).assert(
         "grains.jsonl:4: grain 3 at (4.5, 0)",
-        &["outside the exit box", "header on line 1", "widen `header.exit_box`"],
+        &[
+            "outside the exit box",
+            "header on line 1",
+            "widen `header.exit_box`",
+        ],
     );
 }
 
@@ -189,17 +239,25 @@ fn duplicated_ids() {
     let g = good().replacen("\"id\": 9,", "\"id\": 2,", 1);
     job_refused(g.as_bytes()).assert(
         "grains.jsonl:10: ",
-        &["field `id`", "grain id 2 is used again (first on line 3)", "renumber"],
+        &[
+            "field `id`",
+            "grain id 2 is used again (first on line 3)",
+            "renumber",
+        ],
     );
 }
 
 #[test]
 fn a_bond_or_tether_to_a_missing_grain() {
-    let g = good() + "{\"bond\": {\"a\": 1, \"b\": 2, \"k\": 10, \"eta\": 1}}\n"
+    let g = good()
+        + "{\"bond\": {\"a\": 1, \"b\": 2, \"k\": 10, \"eta\": 1}}\n"
         + "{\"bond\": {\"a\": 3, \"b\": 42, \"k\": 10, \"eta\": 1}}\n";
     job_refused(g.as_bytes()).assert(
         "grains.jsonl:19: ",
-        &["bond: field `b` refers to grain 42, which is not in the file", "add that grain or fix the id"],
+        &[
+            "bond: field `b` refers to grain 42, which is not in the file",
+            "add that grain or fix the id",
+        ],
     );
     let g = good() + "{\"tether\": {\"grain\": 0, \"k\": 10, \"eta\": 1}}\n";
     job_refused(g.as_bytes()).assert(
@@ -260,7 +318,10 @@ fn an_endless_stream_is_not_read_to_its_end() {
     let m = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{m}");
     assert!(!dir.path().join("out").exists());
-    assert!(m.contains("grains.jsonl:1: the line is longer than 4096 bytes"), "{m}");
+    assert!(
+        m.contains("grains.jsonl:1: the line is longer than 4096 bytes"),
+        "{m}"
+    );
 }
 
 fn utf16(s: &str) -> Vec<u8> {
@@ -280,13 +341,20 @@ fn wrong_encoding_of_a_grain_list() {
     // Latin-1 'é' in a kind on line 6 (grain 5), column 74.
     let g = good();
     let line = g.lines().nth(5).unwrap();
-    let mut bad = g.replacen(line, &line.replacen("\"jet\"", "\"j@t\"", 1), 1).into_bytes();
+    let mut bad = g
+        .replacen(line, &line.replacen("\"jet\"", "\"j@t\"", 1), 1)
+        .into_bytes();
     let at = bad.iter().position(|&b| b == b'@').unwrap();
     bad[at] = 0xE9;
     let col = at - g.lines().take(5).map(|l| l.len() + 1).sum::<usize>() + 1;
     job_refused(&bad).assert(
         &format!("grains.jsonl:6:{col}: "),
-        &["byte 0xE9 is not valid UTF-8", "'é'", "Latin-1", "must be UTF-8"],
+        &[
+            "byte 0xE9 is not valid UTF-8",
+            "'é'",
+            "Latin-1",
+            "must be UTF-8",
+        ],
     );
 }
 
@@ -296,13 +364,20 @@ const CAMPAIGN: &str = "name = \"c\"\n[template.jet]\ngrains = 50\nr_jet = 2.0\n
 fn wrong_encoding_of_job_and_campaign_files() {
     let grains = good();
     refused(
-        &[("job.toml", &utf16(JOB)), ("grains.jsonl", grains.as_bytes())],
+        &[
+            ("job.toml", &utf16(JOB)),
+            ("grains.jsonl", grains.as_bytes()),
+        ],
         &["job", "job.toml", "--out", "out"],
     )
     .assert("job.toml:1:1: ", &["UTF-16", "must be UTF-8"]);
     let latin = CAMPAIGN.replace("name = \"c\"", "name = \"caf\u{e9}\"");
     let latin: Vec<u8> = latin.chars().map(|c| c as u32 as u8).collect();
-    refused(&[("c.toml", &latin)], &["run", "c.toml", "--results", "res"]).assert(
+    refused(
+        &[("c.toml", &latin)],
+        &["run", "c.toml", "--results", "res"],
+    )
+    .assert(
         "c.toml:1:12: ",
         &["byte 0xE9 is not valid UTF-8", "Latin-1", "must be UTF-8"],
     );
@@ -314,7 +389,10 @@ fn wrong_encoding_of_job_and_campaign_files() {
 fn job_file_mistakes_name_their_line() {
     let job = JOB.replace("[run]", "[output]\ndeflate = 9\n[run]");
     refused(
-        &[("job.toml", job.as_bytes()), ("grains.jsonl", good().as_bytes())],
+        &[
+            ("job.toml", job.as_bytes()),
+            ("grains.jsonl", good().as_bytes()),
+        ],
         &["job", "job.toml", "--out", "out"],
     )
     .assert("job.toml:7:1: ", &["field `output.deflate` = 9", "1 to 4"]);
@@ -328,13 +406,24 @@ fn a_campaign_too_large_to_expand() {
     let camp = CAMPAIGN
         .replace(
             "phi0 = [0.5, 0.9]",
-            &format!("phi0 = [{}]", vals(200, &|k| format!("{}", (k + 1) as f64 / 200.0))),
+            &format!(
+                "phi0 = [{}]",
+                vals(200, &|k| format!("{}", (k + 1) as f64 / 200.0))
+            ),
         )
-        .replace("seeds = [1]", &format!("seeds = [{}]", vals(200, &|k| (k + 1).to_string())))
+        .replace(
+            "seeds = [1]",
+            &format!("seeds = [{}]", vals(200, &|k| (k + 1).to_string())),
+        )
         .replace("mu_p = [0.0]", "mu_p = [0.0, 0.2, 0.4]")
         .replace("default_for = [0.0]", "default_for = [0.0, 0.2, 0.4]");
     refused(&[("c.toml", camp.as_bytes())], &["plan", "c.toml"]).assert(
         "c.toml:9:1: ",
-        &["field `axes`", "120000 jobs", "more than the 100000", "split it"],
+        &[
+            "field `axes`",
+            "120000 jobs",
+            "more than the 100000",
+            "split it",
+        ],
     );
 }

@@ -11,7 +11,10 @@ fuzz_target!(|data: &[u8]| {
         Ok(c) => assert!(!c.jobs.is_empty() && c.jobs.len() <= granjet::campaign::file::MAX_JOBS),
         Err(e) => {
             let m = e.to_string();
-            assert!(m.starts_with("fuzz.toml"), "error does not name the file: {m}");
+            assert!(
+                m.starts_with("fuzz.toml"),
+                "error does not name the file: {m}"
+            );
         }
     }
 });

@@ -15,7 +15,10 @@ fuzz_target!(|data: &[u8]| {
         }
         Err(e) => {
             let m = e.to_string();
-            assert!(m.starts_with("fuzz.jsonl"), "error does not name the file: {m}");
+            assert!(
+                m.starts_with("fuzz.jsonl"),
+                "error does not name the file: {m}"
+            );
         }
     }
 });

@@ -385,7 +385,10 @@ impl CampaignFile {
                 )),
             }
         };
-        for (field, n) in [("axes.exclude", a.exclude.len()), ("axes.include", a.include.len())] {
+        for (field, n) in [
+            ("axes.exclude", a.exclude.len()),
+            ("axes.include", a.include.len()),
+        ] {
             if n > MAX_AXIS {
                 return Err(fail(
                     field,

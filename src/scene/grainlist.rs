@@ -255,7 +255,10 @@ fn json_error(
         .any(|w| value.starts_with(w));
     let field = key.map(|k| format!("field `{k}`: ")).unwrap_or_default();
     let msg = if non_finite {
-        format!("{field}`{}` is not a finite number (JSON has no NaN or infinity); give a finite value", value.split([',', '}', ' ']).next().unwrap_or(value))
+        format!(
+            "{field}`{}` is not a finite number (JSON has no NaN or infinity); give a finite value",
+            value.split([',', '}', ' ']).next().unwrap_or(value)
+        )
     } else if msg.contains("number out of range") {
         format!("{field}the number is too large for a 64-bit float (it would be infinite); give a finite value")
     } else if e.classify() == serde_json::error::Category::Data && !msg.contains("field `") {
@@ -382,8 +385,7 @@ impl GrainList {
         }
         let hl = self.header_line.max(1);
         if let Some(b) = self.header.exit_box {
-            if !(fin(&[b.x_min, b.x_max, b.y_abs_max]) && b.x_min < b.x_max && b.y_abs_max > 0.0)
-            {
+            if !(fin(&[b.x_min, b.x_max, b.y_abs_max]) && b.x_min < b.x_max && b.y_abs_max > 0.0) {
                 return Err(err(hl, format!(
                     "field `header.exit_box` = (x_min {}, x_max {}, y_abs_max {}) must be finite with x_min < x_max and y_abs_max > 0",
                     b.x_min, b.x_max, b.y_abs_max
@@ -422,7 +424,10 @@ impl GrainList {
                 if !v.is_finite() {
                     return Err(err(
                         line,
-                        format!("grain {}: field `{name}` = {v} is not finite; give a finite value", g.id),
+                        format!(
+                            "grain {}: field `{name}` = {v} is not finite; give a finite value",
+                            g.id
+                        ),
                     ));
                 }
             }
@@ -448,7 +453,7 @@ impl GrainList {
                     ));
                 }
             }
-            if !(g.diameter > 0.0) {
+            if g.diameter.is_nan() || g.diameter <= 0.0 {
                 return Err(err(
                     line,
                     format!(
@@ -479,7 +484,10 @@ impl GrainList {
                 if !fin(&f) {
                     return Err(err(
                         line,
-                        format!("grain {}: field `body_force` is not finite; give finite components", g.id),
+                        format!(
+                            "grain {}: field `body_force` is not finite; give finite components",
+                            g.id
+                        ),
                     ));
                 }
             }
@@ -509,7 +517,10 @@ impl GrainList {
             springs(*line, "tether", t.k, t.eta)?;
             if let Some(a) = t.anchor {
                 if !fin(&a) {
-                    return Err(err(*line, "tether: field `anchor` is not finite; give finite coordinates".into()));
+                    return Err(err(
+                        *line,
+                        "tether: field `anchor` is not finite; give finite coordinates".into(),
+                    ));
                 }
             }
         }
@@ -519,7 +530,10 @@ impl GrainList {
             if b.a == b.b {
                 return Err(err(
                     *line,
-                    format!("bond joins grain {} to itself; `a` and `b` must be two grains", b.a),
+                    format!(
+                        "bond joins grain {} to itself; `a` and `b` must be two grains",
+                        b.a
+                    ),
                 ));
             }
             springs(*line, "bond", b.k, b.eta)?;
@@ -775,11 +789,20 @@ mod tests {
             let o = list.overlaps(0.2, WORST_SHOWN);
             assert!(o.complete);
             assert_eq!(o.over_bound, over, "round {round}");
-            assert!(over > WORST_SHOWN, "round {round}: too few overlaps to test");
+            assert!(
+                over > WORST_SHOWN,
+                "round {round}: too few overlaps to test"
+            );
             let got: Vec<(u64, u64, Real)> = o
                 .worst
                 .iter()
-                .map(|w| (list.grains[w.a].1.id, list.grains[w.b.unwrap()].1.id, w.fraction))
+                .map(|w| {
+                    (
+                        list.grains[w.a].1.id,
+                        list.grains[w.b.unwrap()].1.id,
+                        w.fraction,
+                    )
+                })
                 .collect();
             assert_eq!(got, all[..WORST_SHOWN].to_vec(), "round {round}");
         }
@@ -812,14 +835,23 @@ mod tests {
     fn limits_and_truncation() {
         let long = format!("{}\n", " ".repeat(MAX_LINE + 1));
         let e = read(&long).unwrap_err().to_string();
-        assert!(e.starts_with("g.jsonl:1: the line is longer than 4096"), "{e}");
+        assert!(
+            e.starts_with("g.jsonl:1: the line is longer than 4096"),
+            "{e}"
+        );
         let e = read(&TWO[..TWO.len() - 3]).unwrap_err().to_string();
-        assert!(e.starts_with("g.jsonl:5:") && e.contains("looks truncated"), "{e}");
+        assert!(
+            e.starts_with("g.jsonl:5:") && e.contains("looks truncated"),
+            "{e}"
+        );
         // A complete last record without its newline is fine.
         assert_eq!(read(TWO.trim_end()).unwrap().bonds.len(), 1);
         let e = read(&TWO.replace("\"x\": 2", "\"x\": -1e7"))
             .unwrap_err()
             .to_string();
-        assert!(e.starts_with("g.jsonl:4: grain 2: field `x` = -10000000 is outside the domain"), "{e}");
+        assert!(
+            e.starts_with("g.jsonl:4: grain 2: field `x` = -10000000 is outside the domain"),
+            "{e}"
+        );
     }
 }
