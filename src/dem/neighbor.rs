@@ -115,10 +115,13 @@ impl NeighborList {
         let (ncx, ncy) = if n == 0 {
             (1, 1)
         } else {
-            (
-                (((x1 - x0) * inv_h) as usize + 1).min(MAX_CELLS_PER_AXIS),
-                (((y1 - y0) * inv_h) as usize + 1).min(MAX_CELLS_PER_AXIS),
-            )
+            // Capped as floats, so a grain flung far away (or a span beyond
+            // usize) still gives a valid, if coarse, grid.
+            let cells = |span: Real| {
+                ((span * inv_h).min((MAX_CELLS_PER_AXIS - 1) as Real) as usize + 1)
+                    .min(MAX_CELLS_PER_AXIS)
+            };
+            (cells(x1 - x0), cells(y1 - y0))
         };
         let ncell = ncx * ncy;
         s.cell.clear();
@@ -222,5 +225,36 @@ impl NeighborList {
         }
         self.drift = 0.0;
         self.builds += 1;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dem::grains::{GrainInit, Grains, Kind, PermuteScratch};
+    use crate::math::V2;
+
+    #[test]
+    fn a_grain_flung_far_away_leaves_a_valid_grid() {
+        let g = |x: Real| GrainInit {
+            kind: Kind::Jet,
+            species: 0,
+            pos: V2::new(x, 0.0),
+            vel: V2::ZERO,
+            omega: 0.0,
+            diameter: 1.0,
+            mass: 1.0,
+            body_force: V2::ZERO,
+        };
+        for far in [1e7, 1e300, Real::MAX] {
+            let mut grains = Grains::from_inits(&[g(0.0), g(0.99), g(far)], false);
+            let mut nl = NeighborList::new(0.08);
+            nl.rebuild(&mut grains, &[], false, &mut PermuteScratch::default());
+            assert_eq!(nl.pairs.len(), 1, "far = {far:e}");
+            let [i, j] = nl.pairs[0];
+            let (a, b) = (grains.pos[i as usize].x, grains.pos[j as usize].x);
+            assert_eq!(a.min(b), 0.0);
+            assert_eq!(a.max(b), 0.99);
+        }
     }
 }
