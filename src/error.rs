@@ -60,6 +60,11 @@ pub enum Error {
         /// What to try.
         hint: String,
     },
+    /// A job's storage failed (full, read-only, removed, …): the job stopped and
+    /// kept its last checkpoint; the message names the path, the operation and
+    /// how to recover.
+    #[error("{0}")]
+    Storage(Box<crate::store::fault::StorageFailure>),
 }
 
 impl Error {

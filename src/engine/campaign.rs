@@ -7,6 +7,7 @@ use crate::engine::lock::Lock;
 use crate::engine::run::{run_in_dir, write_atomic, Outcome, RunContext};
 use crate::error::{Error, Result};
 use crate::scene::build::Scene;
+use crate::store::fault::StorageFailure;
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -110,7 +111,7 @@ pub fn run_campaign(
                     bar.set_position(step);
                 };
                 let r = run_one(
-                    c,
+                    (c, results),
                     j,
                     &root.join(&j.id),
                     (threads, checkpoint_every),
@@ -151,7 +152,7 @@ pub fn run_campaign(
     Ok(s)
 }
 
-fn run_one(
+fn job_in_dir(
     c: &Campaign,
     j: &CampaignJob,
     dir: &Path,
@@ -173,7 +174,7 @@ fn run_one(
         write_atomic(&spec_path, text.as_bytes())?;
     }
     let _ = std::fs::remove_file(dir.join("FAILED"));
-    let r = Scene::build(&j.spec, &c.path).and_then(|scene| {
+    Scene::build(&j.spec, &c.path).and_then(|scene| {
         let pool = crate::engine::job::job_pool(threads)?;
         let ctx = RunContext {
             dir,
@@ -184,9 +185,46 @@ fn run_one(
             checkpoint_every,
         };
         run_in_dir(&j.spec, &scene, &ctx)
+    })
+    .map(Some)
+}
+
+fn run_one(
+    (c, results): (&Campaign, &Path),
+    j: &CampaignJob,
+    dir: &Path,
+    opts: (usize, Option<std::time::Duration>),
+    stop: &std::sync::atomic::AtomicBool,
+    progress: &(dyn Fn(&str, u64, u64) + Sync),
+) -> Result<Option<Outcome>> {
+    let r = job_in_dir(c, j, dir, opts, stop, progress);
+    // The job directory itself, its lock or job.toml may fail too.
+    let mut r = r.map_err(|e| match e {
+        Error::Io { path, source } => match StorageFailure::of_io("write", &path, &source) {
+            Some(f) => Error::Storage(Box::new(f)),
+            None => Error::Io { path, source },
+        },
+        e => e,
     });
-    if let Err(e) = &r {
-        let _ = write_atomic(&dir.join("FAILED"), format!("{e}\n").as_bytes());
+    if let Err(Error::Storage(f)) = &mut r {
+        f.rerun = Some(rerun(c, results));
     }
-    r.map(Some)
+    if let Err(e) = &mut r {
+        let marked = write_atomic(&dir.join("FAILED"), format!("{e}\n").as_bytes());
+        if let (Err(m), Error::Storage(f)) = (marked, e) {
+            // On a read-only or vanished filesystem even FAILED cannot be
+            // written: the reason goes to stderr and the run summary only.
+            f.no_marker = Some(m.to_string());
+        }
+    }
+    r
+}
+
+/// The command that runs campaign `c` again.
+fn rerun(c: &Campaign, results: &Path) -> String {
+    let mut cmd = format!("granjet run {}", c.path.display());
+    if results != Path::new("results") {
+        cmd.push_str(&format!(" --results {}", results.display()));
+    }
+    cmd
 }

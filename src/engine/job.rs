@@ -118,7 +118,17 @@ pub fn run_job(job_path: &Path, out: &Path, opts: RunOptions) -> Result<Outcome>
     let started = Instant::now();
     let outcome = run_in_dir(&spec, &scene, &ctx);
     bar.finish_and_clear();
-    let outcome = outcome?;
+    let outcome = outcome.map_err(|e| match e {
+        Error::Storage(mut f) => {
+            f.rerun = Some(format!(
+                "granjet job {} --out {}",
+                job_path.display(),
+                out.display()
+            ));
+            Error::Storage(f)
+        }
+        e => e,
+    })?;
     let wall = started.elapsed().as_secs_f64();
     match &outcome {
         Outcome::Done(Some(r)) => {

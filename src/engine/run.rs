@@ -20,10 +20,12 @@ use crate::measure::Measurement;
 use crate::scene::build::Scene;
 use crate::scene::job::JobSpec;
 use crate::store::checkpoint::{CheckpointDir, CheckpointError, Header, FORMAT_VERSION};
-use crate::store::h5md::{read_frames, FrameSink, H5mdWriter};
+use crate::store::fault::{Resume, StorageFailure};
+use crate::store::h5md::{read_frames, FrameSink, H5mdError, H5mdWriter};
 use crate::store::telemetry::{self, CheckpointMsg, EnergyMsg, GrainsMsg, TelemetryWriter, TgMsg};
 use serde::{Deserialize, Serialize};
-use std::io::Write;
+use sha2::{Digest, Sha256};
+use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -95,10 +97,18 @@ pub struct RunContext<'a> {
     pub checkpoint_every: Option<std::time::Duration>,
 }
 
-fn io(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
-    move |e| Error::Io {
-        path: path.to_path_buf(),
-        source: e,
+fn storage(f: StorageFailure) -> Error {
+    Error::Storage(Box::new(f))
+}
+
+/// An I/O error of `op` on `path`: a storage failure when it is one.
+fn io<'a>(op: &'a str, path: &'a Path) -> impl FnOnce(std::io::Error) -> Error + 'a {
+    move |e| match StorageFailure::of_io(op, path, &e) {
+        Some(f) => storage(f),
+        None => Error::Io {
+            path: path.to_path_buf(),
+            source: e,
+        },
     }
 }
 
@@ -106,36 +116,156 @@ fn ck_err(e: CheckpointError) -> Error {
     Error::Checkpoint(e.to_string())
 }
 
-fn tel_err(e: telemetry::TelemetryError) -> Error {
-    Error::Telemetry(e.to_string())
+/// A checkpoint error of `op`: a storage failure when it is one.
+fn ck_at(op: &str) -> impl FnOnce(CheckpointError) -> Error + '_ {
+    move |e| {
+        if let CheckpointError::Io { path, source } = &e {
+            if let Some(f) = StorageFailure::of_io(op, path, source) {
+                return storage(f);
+            }
+        }
+        ck_err(e)
+    }
 }
 
-/// Write `bytes` to `path` atomically: temp file, fsync, rename, fsync of the directory.
+/// A telemetry error of `op`: a storage failure when it is one.
+fn tel_at(op: &str) -> impl FnOnce(telemetry::TelemetryError) -> Error + '_ {
+    move |e| {
+        if let telemetry::TelemetryError::Io { path, source } = &e {
+            if let Some(f) = StorageFailure::of_io(op, path, source) {
+                return storage(f);
+            }
+        }
+        Error::Telemetry(e.to_string())
+    }
+}
+
+/// An HDF5 error of `op`: a storage failure when it is one.
+fn h5_at(op: &str) -> impl FnOnce(H5mdError) -> Error + '_ {
+    move |e| {
+        if let H5mdError::Hdf5 { path, source } = &e {
+            if let Some(f) = StorageFailure::of_hdf5(op, path, &source.to_string()) {
+                return storage(f);
+            }
+        }
+        Error::Frames(e)
+    }
+}
+
+/// Write `bytes` to `path` atomically: temp file, fsync, rename, fsync of the
+/// directory. On failure the temp file is removed.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     let dir = path.parent().unwrap_or(Path::new("."));
     let tmp = dir.join(format!(
         ".{}.tmp",
         path.file_name().unwrap_or_default().to_string_lossy()
     ));
-    {
-        let mut f = std::fs::File::create(&tmp).map_err(io(&tmp))?;
-        f.write_all(bytes).map_err(io(&tmp))?;
-        f.sync_all().map_err(io(&tmp))?;
+    let written = (|| {
+        let mut f = std::fs::File::create(&tmp).map_err(io("create", &tmp))?;
+        f.write_all(bytes).map_err(io("write", &tmp))?;
+        f.sync_all().map_err(io("sync", &tmp))?;
+        std::fs::rename(&tmp, path).map_err(io("rename a file to", path))
+    })();
+    if written.is_err() {
+        let _ = std::fs::remove_file(&tmp);
     }
-    std::fs::rename(&tmp, path).map_err(io(path))?;
+    written?;
     sync_dir(dir)
 }
 
 fn sync_dir(dir: &Path) -> Result<()> {
     std::fs::File::open(dir)
         .and_then(|d| d.sync_all())
-        .map_err(io(dir))
+        .map_err(io("sync the directory", dir))
 }
 
 fn fsync_file(path: &Path) -> Result<()> {
     std::fs::File::open(path)
         .and_then(|f| f.sync_all())
-        .map_err(io(path))
+        .map_err(io("sync", path))
+}
+
+/// Size and SHA-256 (hex) of a file.
+fn digest(path: &Path) -> std::io::Result<(u64, String)> {
+    let mut f = std::fs::File::open(path)?;
+    let mut h = Sha256::new();
+    let mut buf = vec![0u8; 1 << 16];
+    let mut n = 0u64;
+    loop {
+        let k = f.read(&mut buf)?;
+        if k == 0 {
+            break;
+        }
+        h.update(&buf[..k]);
+        n += k as u64;
+    }
+    let hex = h.finalize().iter().map(|b| format!("{b:02x}")).collect();
+    Ok((n, hex))
+}
+
+/// The products a finished job lists in `DONE` with their size and SHA-256.
+pub const PRODUCTS: [&str; 2] = ["frames.h5", "telemetry.mcap"];
+
+/// What a job directory's `DONE` says, checked against the products.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Finished {
+    /// No `DONE`.
+    No,
+    /// Finished, and every product matches its size and SHA-256 in `DONE`
+    /// (a `DONE` of an older granjet, without them, is taken as it is).
+    Intact,
+    /// Finished, but a product is missing or damaged, or `DONE` itself is
+    /// unreadable: what is wrong.
+    Damaged(String),
+    /// `DONE` of another job (its id, if readable).
+    OtherJob(Option<String>),
+}
+
+/// Check the `DONE` of the job directory `dir` (of job `id`) against its products.
+pub fn finished(dir: &Path, id: &str) -> Finished {
+    let done = dir.join("DONE");
+    let text = match std::fs::read_to_string(&done) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Finished::No,
+        Err(e) => return Finished::Damaged(format!("{} cannot be read: {e}", done.display())),
+    };
+    let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) else {
+        return Finished::Damaged(format!("{} is not the JSON granjet writes", done.display()));
+    };
+    match v["job_id"].as_str() {
+        Some(j) if j == id => {}
+        other => return Finished::OtherJob(other.map(String::from)),
+    }
+    let Some(products) = v.get("products") else {
+        return Finished::Intact;
+    };
+    for name in PRODUCTS {
+        let path = dir.join(name);
+        let want = (products[name]["bytes"].as_u64(), products[name]["sha256"].as_str());
+        let (Some(bytes), Some(sha)) = want else {
+            return Finished::Damaged(format!(
+                "{} lists no size and SHA-256 of {name}",
+                done.display()
+            ));
+        };
+        match digest(&path) {
+            Err(e) => return Finished::Damaged(format!("{} cannot be read: {e}", path.display())),
+            Ok((n, _)) if n != bytes => {
+                return Finished::Damaged(format!(
+                    "{} has {n} bytes, DONE recorded {bytes}",
+                    path.display()
+                ))
+            }
+            Ok((_, h)) if h != sha => {
+                return Finished::Damaged(format!(
+                    "{} does not match the SHA-256 DONE recorded",
+                    path.display()
+                ))
+            }
+            Ok(_) => {}
+        }
+    }
+    Finished::Intact
 }
 
 /// Append a line to the job's wall-clock log.
@@ -179,35 +309,132 @@ fn segments(dir: &Path, kind: &str) -> Vec<(u64, PathBuf)> {
 
 /// Run (or resume from its newest good checkpoint) the job `spec`, built as
 /// `scene`, in `ctx.dir`.
+///
+/// A finished job whose products no longer match the sizes and SHA-256 its
+/// `DONE` recorded is run again from the beginning (its segments were removed
+/// when they were joined, so no checkpoint can rebuild the frames before it).
+///
+/// When the storage fails ([`Error::Storage`]: full, read-only, removed, …)
+/// the job stops, keeps its checkpoints, removes what a resume would discard
+/// anyway (the segments after its newest checkpoint, temp files: room for the
+/// `FAILED` file on a full filesystem), and the error says where it resumes.
 pub fn run_in_dir(spec: &JobSpec, scene: &Scene, ctx: &RunContext) -> Result<Outcome> {
-    let dir = ctx.dir;
-    let done = dir.join("DONE");
-    if done.exists() {
-        let text = std::fs::read_to_string(&done).map_err(io(&done))?;
-        let id = serde_json::from_str::<serde_json::Value>(&text)
-            .ok()
-            .and_then(|v| v["job_id"].as_str().map(String::from));
-        if id.as_deref() == Some(ctx.id) {
-            return Ok(Outcome::Done(None));
+    let r = run_job_dir(spec, scene, ctx);
+    match r {
+        Err(Error::Storage(mut f)) => {
+            f.resume = after_storage_failure(ctx.dir, scene);
+            log(ctx.dir, &format!("failed: {f}"));
+            Err(Error::Storage(f))
         }
-        return Err(Error::input(
-            &done,
-            None,
-            format!(
-                "{} holds a finished run of another job ({}); choose another output directory or remove this one",
-                dir.display(),
-                id.unwrap_or_else(|| "unknown".into())
-            ),
-        ));
+        r => r,
     }
-    std::fs::create_dir_all(dir.join("segments")).map_err(io(dir))?;
+}
+
+/// Clean up after a storage failure; where the job resumes.
+fn after_storage_failure(dir: &Path, scene: &Scene) -> Resume {
     let ck = CheckpointDir::new(dir.join("checkpoints"));
-    ck.clean_temp().map_err(ck_err)?;
+    let newest = ck
+        .list()
+        .ok()
+        .and_then(|v| v.last().cloned())
+        .and_then(|p| {
+            p.file_stem()?
+                .to_str()?
+                .strip_prefix("ckpt-")?
+                .parse::<u64>()
+                .ok()
+        });
+    let from = newest.unwrap_or(0);
+    for kind in ["frames", "telemetry"] {
+        for (k, p) in segments(dir, kind) {
+            if k >= from {
+                let _ = std::fs::remove_file(p);
+            }
+        }
+    }
+    for tmp in [".frames.h5.tmp", ".telemetry.mcap.tmp", ".DONE.tmp"] {
+        let _ = std::fs::remove_file(dir.join(tmp));
+    }
+    let _ = ck.clean_temp();
+    match newest {
+        None => Resume::Start,
+        Some(s) if s >= scene.steps => Resume::Products,
+        Some(s) => Resume::Checkpoint {
+            step: s,
+            t: scene.system.t0 + s as f64 * scene.system.dt,
+        },
+    }
+}
+
+/// Say a warning on stderr and in the job's log.
+fn warn(dir: &Path, w: &str) {
+    log(dir, &format!("warning: {w}"));
+    eprintln!("warning: {w}");
+}
+
+/// A finished job whose products are damaged goes back to its start: its
+/// checkpoints go first, then the products, `DONE` last, so that a crash in
+/// between leaves a `DONE` that is found damaged again.
+fn unfinish(dir: &Path) -> Result<()> {
+    let ck = CheckpointDir::new(dir.join("checkpoints"));
+    for p in ck.list().map_err(ck_at("list the checkpoints in"))? {
+        std::fs::remove_file(&p).map_err(io("remove", &p))?;
+    }
+    if ck.dir().is_dir() {
+        sync_dir(ck.dir())?;
+    }
+    for name in PRODUCTS {
+        let p = dir.join(name);
+        match std::fs::remove_file(&p) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                return Err(io("remove", &p)(e));
+            }
+            _ => {}
+        }
+    }
+    let done = dir.join("DONE");
+    std::fs::remove_file(&done).map_err(io("remove", &done))?;
+    sync_dir(dir)
+}
+
+fn run_job_dir(spec: &JobSpec, scene: &Scene, ctx: &RunContext) -> Result<Outcome> {
+    let dir = ctx.dir;
+    match finished(dir, ctx.id) {
+        Finished::No => {}
+        Finished::Intact => return Ok(Outcome::Done(None)),
+        Finished::Damaged(why) => {
+            warn(
+                dir,
+                &format!(
+                    "finished job {} is damaged: {why}; it runs again from the beginning (a \
+                     finished job keeps no segments, so its final checkpoint cannot rebuild \
+                     the frames before it) and gives the same products",
+                    ctx.id
+                ),
+            );
+            unfinish(dir)?;
+        }
+        Finished::OtherJob(id) => {
+            return Err(Error::input(
+                dir.join("DONE"),
+                None,
+                format!(
+                    "{} holds a finished run of another job ({}); choose another output directory or remove this one",
+                    dir.display(),
+                    id.unwrap_or_else(|| "unknown".into())
+                ),
+            ));
+        }
+    }
+    let seg_dir = dir.join("segments");
+    std::fs::create_dir_all(&seg_dir).map_err(io("create the directory", &seg_dir))?;
+    let ck = CheckpointDir::new(dir.join("checkpoints"));
+    ck.clean_temp()
+        .map_err(ck_at("remove a leftover temp file in"))?;
     let mut st = match ck.load_latest::<JobState>(crate::PHYSICS_VERSION, ctx.id) {
         Ok(Some(l)) => {
             for w in &l.warnings {
-                log(dir, &format!("warning: {w}"));
-                eprintln!("warning: {w}");
+                warn(dir, w);
             }
             log(
                 dir,
@@ -219,18 +446,18 @@ pub fn run_in_dir(spec: &JobSpec, scene: &Scene, ctx: &RunContext) -> Result<Out
         Err(e @ (CheckpointError::Incompatible { .. } | CheckpointError::Corrupt { .. })) => {
             eprintln!("warning: {e}; the job restarts from the beginning");
             log(dir, &format!("warning: {e}; restarting"));
-            for p in ck.list().map_err(ck_err)? {
-                std::fs::remove_file(&p).map_err(io(&p))?;
+            for p in ck.list().map_err(ck_at("list the checkpoints in"))? {
+                std::fs::remove_file(&p).map_err(io("remove", &p))?;
             }
             fresh_state(spec, scene)
         }
-        Err(e) => return Err(ck_err(e)),
+        Err(e) => return Err(ck_at("read a checkpoint")(e)),
     };
     // Discard what was produced after the checkpoint.
     for kind in ["frames", "telemetry"] {
         for (k, p) in segments(dir, kind) {
             if k >= st.checkpointed_at {
-                std::fs::remove_file(&p).map_err(io(&p))?;
+                std::fs::remove_file(&p).map_err(io("remove the stale segment", &p))?;
             }
         }
     }
@@ -244,14 +471,19 @@ pub fn run_in_dir(spec: &JobSpec, scene: &Scene, ctx: &RunContext) -> Result<Out
     let dissipative = st.system.material.eta_n > 0.0 || st.system.material.mu_p > 0.0;
 
     let open = |k: u64| -> Result<(FrameSink, TelemetryWriter)> {
-        let f = FrameSink::spawn(segment(dir, "frames", k), meta.clone(), layouts.clone())?;
-        let t = TelemetryWriter::create(&segment(dir, "telemetry", k)).map_err(tel_err)?;
+        let f = FrameSink::spawn(segment(dir, "frames", k), meta.clone(), layouts.clone())
+            .map_err(h5_at("create the frames segment"))?;
+        let t = TelemetryWriter::create(&segment(dir, "telemetry", k))
+            .map_err(tel_at("create the telemetry segment"))?;
         Ok((f, t))
     };
     let close = |f: FrameSink, t: TelemetryWriter, k: u64| -> Result<()> {
-        f.finish()?;
+        let frames = f.finish().map_err(h5_at("write the frames segment"));
+        // Finish the telemetry even when the frames failed: its file is closed either way.
+        let tel = t.finish().map_err(tel_at("write the telemetry segment"));
+        frames?;
+        tel?;
         fsync_file(&segment(dir, "frames", k))?;
-        t.finish().map_err(tel_err)?;
         sync_dir(&dir.join("segments"))
     };
     let checkpoint = |st: &JobState| -> Result<PathBuf> {
@@ -261,7 +493,7 @@ pub fn run_in_dir(spec: &JobSpec, scene: &Scene, ctx: &RunContext) -> Result<Out
             job_id: ctx.id.to_string(),
             step: st.system.step,
         };
-        ck.write(&h, st).map_err(ck_err)
+        ck.write(&h, st).map_err(ck_at("write the checkpoint"))
     };
     let mut out = Some(open(st.checkpointed_at)?);
     let mut last_checkpoint = std::time::Instant::now();
@@ -270,7 +502,8 @@ pub fn run_in_dir(spec: &JobSpec, scene: &Scene, ctx: &RunContext) -> Result<Out
         let sys = &mut st.system;
         let f = st.next_frame as usize;
         if f < fsteps.len() && fsteps[f] == sys.step {
-            sink.send(frame(sys, &scene.groups, &scene.labels))?;
+            sink.send(frame(sys, &scene.groups, &scene.labels))
+                .map_err(h5_at("write the frames segment"))?;
             st.next_frame += 1;
         }
         if let Some(m) = st.measure.as_mut() {
@@ -284,7 +517,7 @@ pub fn run_in_dir(spec: &JobSpec, scene: &Scene, ctx: &RunContext) -> Result<Out
                         tg: p.tg,
                         samples: p.n,
                     })
-                    .map_err(tel_err)?;
+                    .map_err(tel_at("write the telemetry segment"))?;
                 }
             }
         }
@@ -309,10 +542,21 @@ pub fn run_in_dir(spec: &JobSpec, scene: &Scene, ctx: &RunContext) -> Result<Out
                     step,
                     file,
                 })
-                .map_err(tel_err)?;
+                .map_err(tel_at("write the telemetry segment"))?;
             }
             let (sink, tel) = out.take().expect("segment open");
             close(sink, tel, st.checkpointed_at)?;
+            if st.checkpointed_at > 0 && !ck.dir().is_dir() {
+                warn(
+                    dir,
+                    &format!(
+                        "the checkpoint directory {} was removed while the job ran; it is made \
+                         again and the job carries on (the checkpoints in it are lost; the next \
+                         one is written now)",
+                        ck.dir().display()
+                    ),
+                );
+            }
             st.checkpointed_at = step;
             let path = checkpoint(&st)?;
             last_checkpoint = std::time::Instant::now();
@@ -414,7 +658,7 @@ fn telemetry_at(sys: &mut System, e_ref: f64, tel: &mut TelemetryWriter) -> Resu
         dissipated: e_ref - e.total() - sys.energy_exited,
         total: e.total(),
     })
-    .map_err(tel_err)?;
+    .map_err(tel_at("write the telemetry segment"))?;
     tel.grains(&GrainsMsg {
         t,
         step,
@@ -423,10 +667,12 @@ fn telemetry_at(sys: &mut System, e_ref: f64, tel: &mut TelemetryWriter) -> Resu
         max_overlap: sys.monitor.max_overlap.ratio,
         exits: sys.exits.len() as u64,
     })
-    .map_err(tel_err)
+    .map_err(tel_at("write the telemetry segment"))
 }
 
-/// Join the segments into `frames.h5` and `telemetry.mcap`, then write `DONE`.
+/// Join the segments into `frames.h5` and `telemetry.mcap` (each written to a
+/// temp file, fsynced and renamed), then write `DONE` with the size and SHA-256
+/// of each, and remove the segments.
 fn finish_products(
     dir: &Path,
     id: &str,
@@ -436,36 +682,52 @@ fn finish_products(
     layouts: &[crate::store::h5md::GroupLayout],
 ) -> Result<()> {
     let tmp = dir.join(".frames.h5.tmp");
-    let mut w = H5mdWriter::create(&tmp, &file_meta(spec, scene), layouts.to_vec())?;
-    for (_, p) in segments(dir, "frames") {
-        for f in read_frames(&p, layouts)? {
-            w.write_frame(&f)?;
+    let write = h5_at("write the joined frames");
+    let joined = (|| -> std::result::Result<(), H5mdError> {
+        let mut w = H5mdWriter::create(&tmp, &file_meta(spec, scene), layouts.to_vec())?;
+        for (_, p) in segments(dir, "frames") {
+            for f in read_frames(&p, layouts)? {
+                w.write_frame(&f)?;
+            }
         }
-    }
-    w.write_table(&exit_table(&st.system, &scene.labels))?;
-    if let Some(m) = &st.measure {
-        let mut sys = st.system.clone();
-        let contacts = sys.contact_forces();
-        let labels: Vec<u32> = sys
-            .grains
-            .id
-            .iter()
-            .map(|&id| scene.labels[id as usize] as u32)
-            .collect();
-        for t in m.tables(&contacts, &labels) {
-            w.write_table(&t)?;
+        w.write_table(&exit_table(&st.system, &scene.labels))?;
+        if let Some(m) = &st.measure {
+            let mut sys = st.system.clone();
+            let contacts = sys.contact_forces();
+            let labels: Vec<u32> = sys
+                .grains
+                .id
+                .iter()
+                .map(|&id| scene.labels[id as usize] as u32)
+                .collect();
+            for t in m.tables(&contacts, &labels) {
+                w.write_table(&t)?;
+            }
         }
-    }
-    w.finish()?;
+        w.finish()
+    })();
+    joined.map_err(write)?;
     fsync_file(&tmp)?;
-    std::fs::rename(&tmp, dir.join("frames.h5")).map_err(io(dir))?;
+    let frames = dir.join("frames.h5");
+    std::fs::rename(&tmp, &frames).map_err(io("rename a file to", &frames))?;
     let tel: Vec<PathBuf> = segments(dir, "telemetry")
         .into_iter()
         .map(|s| s.1)
         .collect();
-    telemetry::join(&tel, &dir.join("telemetry.mcap")).map_err(tel_err)?;
-    fsync_file(&dir.join("telemetry.mcap"))?;
+    let tel_tmp = dir.join(".telemetry.mcap.tmp");
+    telemetry::join(&tel, &tel_tmp).map_err(tel_at("write the joined telemetry"))?;
+    let telemetry = dir.join("telemetry.mcap");
+    std::fs::rename(&tel_tmp, &telemetry).map_err(io("rename a file to", &telemetry))?;
     sync_dir(dir)?;
+    let mut products = serde_json::Map::new();
+    for name in PRODUCTS {
+        let p = dir.join(name);
+        let (bytes, sha256) = digest(&p).map_err(io("read back", &p))?;
+        products.insert(
+            name.to_string(),
+            serde_json::json!({ "bytes": bytes, "sha256": sha256 }),
+        );
+    }
     let done = serde_json::json!({
         "job_id": id,
         "steps": st.system.step,
@@ -473,6 +735,7 @@ fn finish_products(
         "exits": st.system.exits.len(),
         "grains_left": st.system.grains.len(),
         "max_overlap": st.system.monitor.max_overlap.ratio,
+        "products": products,
     });
     write_atomic(&dir.join("DONE"), format!("{done}\n").as_bytes())?;
     for (_, p) in segments(dir, "frames")
