@@ -29,7 +29,7 @@ pub fn run(a: StatusArgs) -> granjet::error::Result<()> {
         );
         return Ok(());
     }
-    let mut counts = [0usize; 5];
+    let mut counts = [0usize; 6];
     println!(
         "{:<16}  {:>5}  {:>5}  {:>5}  state",
         "job id", "phi0", "mu_p", "seed"
@@ -41,6 +41,10 @@ pub fn run(a: StatusArgs) -> granjet::error::Result<()> {
             JobState::Partial { progress } => (2, format!("partial ({:.0} %)", 100.0 * progress)),
             JobState::Failed { error } => (3, format!("failed: {error}")),
             JobState::Pending => (4, "pending".to_string()),
+            JobState::Damaged { problem } => (
+                5,
+                format!("damaged: {problem}; `granjet run` runs it again"),
+            ),
         };
         counts[k] += 1;
         println!(
@@ -49,13 +53,14 @@ pub fn run(a: StatusArgs) -> granjet::error::Result<()> {
         );
     }
     println!(
-        "{} jobs: {} done, {} running, {} partial, {} failed, {} pending",
+        "{} jobs: {} done, {} running, {} partial, {} failed, {} pending, {} damaged",
         rows.len(),
         counts[0],
         counts[1],
         counts[2],
         counts[3],
-        counts[4]
+        counts[4],
+        counts[5]
     );
     Ok(())
 }

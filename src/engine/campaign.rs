@@ -174,19 +174,20 @@ fn job_in_dir(
         write_atomic(&spec_path, text.as_bytes())?;
     }
     let _ = std::fs::remove_file(dir.join("FAILED"));
-    Scene::build(&j.spec, &c.path).and_then(|scene| {
-        let pool = crate::engine::job::job_pool(threads)?;
-        let ctx = RunContext {
-            dir,
-            id: &j.id,
-            stop,
-            progress,
-            pool: pool.as_ref(),
-            checkpoint_every,
-        };
-        run_in_dir(&j.spec, &scene, &ctx)
-    })
-    .map(Some)
+    Scene::build(&j.spec, &c.path)
+        .and_then(|scene| {
+            let pool = crate::engine::job::job_pool(threads)?;
+            let ctx = RunContext {
+                dir,
+                id: &j.id,
+                stop,
+                progress,
+                pool: pool.as_ref(),
+                checkpoint_every,
+            };
+            run_in_dir(&j.spec, &scene, &ctx)
+        })
+        .map(Some)
 }
 
 fn run_one(
@@ -214,7 +215,10 @@ fn run_one(
         if let (Err(m), Error::Storage(f)) = (marked, e) {
             // On a read-only or vanished filesystem even FAILED cannot be
             // written: the reason goes to stderr and the run summary only.
-            f.no_marker = Some(m.to_string());
+            f.no_marker = Some(match m {
+                Error::Storage(g) => format!("{}: {}", g.path.display(), g.cause),
+                m => m.to_string(),
+            });
         }
     }
     r

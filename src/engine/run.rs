@@ -241,7 +241,10 @@ pub fn finished(dir: &Path, id: &str) -> Finished {
     };
     for name in PRODUCTS {
         let path = dir.join(name);
-        let want = (products[name]["bytes"].as_u64(), products[name]["sha256"].as_str());
+        let want = (
+            products[name]["bytes"].as_u64(),
+            products[name]["sha256"].as_str(),
+        );
         let (Some(bytes), Some(sha)) = want else {
             return Finished::Damaged(format!(
                 "{} lists no size and SHA-256 of {name}",

@@ -10,8 +10,14 @@ use std::path::Path;
 #[derive(Clone, Debug, PartialEq, Serialize)]
 #[serde(tag = "state", rename_all = "lowercase")]
 pub enum JobState {
-    /// Finished: `DONE` is present.
+    /// Finished: `DONE` is present and the products match it.
     Done,
+    /// `DONE` is present but a product is missing or damaged; `granjet run`
+    /// runs the job again.
+    Damaged {
+        /// What is wrong.
+        problem: String,
+    },
     /// A live process holds its lock.
     Running {
         /// Host and pid of the holder.
@@ -55,8 +61,16 @@ pub fn status(c: &Campaign, results: &Path) -> Vec<JobStatus> {
         .map(|j| {
             let dir = root.join(&j.id);
             let lock = crate::engine::lock::holder(&dir.join("lock")).filter(|h| h.alive());
-            let state = if dir.join("DONE").exists() {
-                JobState::Done
+            use crate::engine::run::{finished, Finished};
+            let state = if let Some(done) = match finished(&dir, &j.id) {
+                Finished::No => None,
+                Finished::Intact => Some(JobState::Done),
+                Finished::Damaged(problem) => Some(JobState::Damaged { problem }),
+                Finished::OtherJob(id) => Some(JobState::Damaged {
+                    problem: format!("DONE belongs to job {}", id.unwrap_or_default()),
+                }),
+            } {
+                done
             } else if let Some(h) = lock {
                 JobState::Running {
                     holder: format!("{}:{}", h.host, h.pid),
