@@ -176,13 +176,24 @@ fn assert_same_as_reference(w: &Work, results: &str) {
         let b = w.path(&format!("{results}/faults/jobs/{id}"));
         assert!(b.join("DONE").exists(), "{}: not done", b.display());
         common::assert_same_frames(&a.join("frames.h5"), &b.join("frames.h5"));
-        for f in ["telemetry.mcap", "DONE"] {
-            assert!(
-                std::fs::read(a.join(f)).unwrap() == std::fs::read(b.join(f)).unwrap(),
-                "{}: {f} differs",
-                b.display()
-            );
-        }
+        assert!(
+            std::fs::read(a.join("telemetry.mcap")).unwrap()
+                == std::fs::read(b.join("telemetry.mcap")).unwrap(),
+            "{}: telemetry differs",
+            b.display()
+        );
+        // DONE records the same, but for the bytes of frames.h5 (frames are
+        // the same by h5diff, not always byte for byte).
+        let done = |dir: &Path| {
+            let text = std::fs::read_to_string(dir.join("DONE")).unwrap();
+            let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+            let p = v["products"]
+                .as_object_mut()
+                .expect("DONE lists the products");
+            assert!(p.remove("frames.h5").is_some());
+            v
+        };
+        assert_eq!(done(&a), done(&b), "{}: DONE differs", b.display());
         assert!(
             newest_checkpoint(&a) == newest_checkpoint(&b),
             "{}: final checkpoints differ",
@@ -449,4 +460,78 @@ fn damaged_products_of_finished_jobs_are_found_and_made_again() {
     assert_same_as_reference(&w, "damaged");
     let o = w.granjet(&["status", "faults.toml", "--results", "damaged"]);
     assert!(String::from_utf8_lossy(&o.stdout).contains("4 jobs: 4 done"));
+}
+
+#[test]
+fn damaged_segments_of_a_partial_job_send_it_back_to_a_good_checkpoint() {
+    let w = Work::new();
+    let id = w.ids()[3].clone();
+    // Kill the run once the job has logged three checkpoints: it keeps the
+    // last two, and the segments before them.
+    let script = r#"set -e
+"$G" run faults.toml --results "$R" --jobs 2 > /dev/null 2>&1 &
+pid=$!
+while :; do
+    n=$(grep -c '^checkpoint ' "$J/log.txt" 2>/dev/null) || n=0
+    [ "$n" -lt 3 ] || break
+    kill -0 $pid 2>/dev/null || { echo "granjet ended before three checkpoints" >&2; exit 1; }
+    sleep 0.01
+done
+kill -KILL $pid
+wait $pid || true
+"#;
+    w.script(false, "partial", &id, script);
+    let job = w.path(&format!("partial/faults/jobs/{id}"));
+    assert!(!job.join("DONE").exists());
+    let mut steps: Vec<u64> = std::fs::read_dir(job.join("checkpoints"))
+        .unwrap()
+        .filter_map(|e| {
+            let n = e.unwrap().file_name().to_string_lossy().into_owned();
+            n.strip_prefix("ckpt-")?.strip_suffix(".bin")?.parse().ok()
+        })
+        .collect();
+    steps.sort();
+    assert_eq!(steps.len(), 2, "the last two checkpoints are kept");
+    let (older, newest) = (steps[0], steps[1]);
+    for (case, start, back) in [
+        // The segment that leads to the newest checkpoint: back to the older one.
+        (
+            "truncated",
+            older,
+            format!("so the job resumes from its checkpoint at step {older}"),
+        ),
+        // The first segment: no checkpoint before it, back to the beginning.
+        (
+            "garbage",
+            0,
+            "so the job starts again from the beginning".to_string(),
+        ),
+    ] {
+        let results = format!("partial-{case}");
+        let copy = Command::new("cp")
+            .args(["-a", "partial", &results])
+            .current_dir(w.path(""))
+            .status()
+            .unwrap();
+        assert!(copy.success());
+        let seg = w.path(&format!(
+            "{results}/faults/jobs/{id}/segments/frames-{start:012}.h5"
+        ));
+        let bytes = std::fs::read(&seg).unwrap();
+        if case == "truncated" {
+            std::fs::write(&seg, &bytes[..bytes.len() / 2]).unwrap();
+        } else {
+            std::fs::write(&seg, vec![0x5a; bytes.len()]).unwrap();
+        }
+        let o = w.granjet(&["run", "faults.toml", "--results", &results]);
+        let err = String::from_utf8_lossy(&o.stderr).into_owned();
+        assert!(o.status.success(), "{err}");
+        let name = seg.file_name().unwrap().to_string_lossy().into_owned();
+        assert!(err.contains(&format!("{name} is damaged")), "{case}: {err}");
+        assert!(
+            err.contains(&format!("the checkpoint at step {newest} needs it, {back}")),
+            "{case}: {err}"
+        );
+        assert_same_as_reference(&w, &results);
+    }
 }

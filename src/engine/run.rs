@@ -456,6 +456,38 @@ fn run_job_dir(spec: &JobSpec, scene: &Scene, ctx: &RunContext) -> Result<Outcom
         }
         Err(e) => return Err(ck_at("read a checkpoint")(e)),
     };
+    // The segments before the checkpoint must hold every frame up to it and
+    // read back; if one does not, go back to a checkpoint before it.
+    let layouts = layouts(scene);
+    let fsteps = frame_steps(
+        scene.system.t0,
+        scene.system.dt,
+        spec.output.frame_interval,
+        scene.steps,
+    );
+    while st.checkpointed_at > 0 {
+        let Err((bad, why)) = check_segments(dir, &st, &fsteps, &layouts) else {
+            break;
+        };
+        let older = ck
+            .load_latest_at_most::<JobState>(crate::PHYSICS_VERSION, ctx.id, bad)
+            .ok()
+            .flatten()
+            .map(|l| l.state)
+            .filter(|o| o.checkpointed_at <= bad);
+        let back = match &older {
+            Some(o) => format!("resumes from its checkpoint at step {}", o.checkpointed_at),
+            None => "starts again from the beginning".to_string(),
+        };
+        warn(
+            dir,
+            &format!(
+                "{why}; the checkpoint at step {} needs it, so the job {back}",
+                st.checkpointed_at
+            ),
+        );
+        st = older.unwrap_or_else(|| fresh_state(spec, scene));
+    }
     // Discard what was produced after the checkpoint.
     for kind in ["frames", "telemetry"] {
         for (k, p) in segments(dir, kind) {
@@ -464,11 +496,9 @@ fn run_job_dir(spec: &JobSpec, scene: &Scene, ctx: &RunContext) -> Result<Outcom
             }
         }
     }
-    let layouts = layouts(scene);
     let meta = file_meta(spec, scene);
     let sys_dt = st.system.dt;
     let steps = scene.steps;
-    let fsteps = frame_steps(st.system.t0, sys_dt, spec.output.frame_interval, steps);
     let check_every = ((spec.health.check_interval / sys_dt).round() as u64).max(1);
     let ck_every = ((spec.output.checkpoint_interval / sys_dt).round() as u64).max(1);
     let dissipative = st.system.material.eta_n > 0.0 || st.system.material.mu_p > 0.0;
@@ -627,6 +657,84 @@ fn run_job_dir(spec: &JobSpec, scene: &Scene, ctx: &RunContext) -> Result<Outcom
         exits: sys.exits.len(),
         grains_left: sys.grains.len(),
     })))
+}
+
+/// Check the segments a resume from `st` builds on (those starting before
+/// its checkpoint): both kinds present for every start, the first at step 0,
+/// every file readable, and the frames exactly those due before the
+/// checkpoint. On failure, the start of the first bad segment and what is wrong.
+fn check_segments(
+    dir: &Path,
+    st: &JobState,
+    fsteps: &[u64],
+    layouts: &[crate::store::h5md::GroupLayout],
+) -> std::result::Result<(), (u64, String)> {
+    let before = |kind| -> Vec<(u64, PathBuf)> {
+        segments(dir, kind)
+            .into_iter()
+            .filter(|(k, _)| *k < st.checkpointed_at)
+            .collect()
+    };
+    let (frames, tel) = (before("frames"), before("telemetry"));
+    let fk: Vec<u64> = frames.iter().map(|s| s.0).collect();
+    let tk: Vec<u64> = tel.iter().map(|s| s.0).collect();
+    if fk.first() != Some(&0) || tk.first() != Some(&0) {
+        return Err((
+            0,
+            format!(
+                "the first segment (step 0) of {} is missing",
+                dir.join("segments").display()
+            ),
+        ));
+    }
+    let (fs, ts): (
+        std::collections::BTreeSet<u64>,
+        std::collections::BTreeSet<u64>,
+    ) = (fk.iter().copied().collect(), tk.iter().copied().collect());
+    if let Some(&k) = fs.symmetric_difference(&ts).next() {
+        return Err((
+            k,
+            format!(
+                "of the two segments of step {k} in {}, one is missing",
+                dir.join("segments").display()
+            ),
+        ));
+    }
+    let want = &fsteps[..(st.next_frame as usize).min(fsteps.len())];
+    let mut i = 0;
+    for ((k, f), (_, t)) in frames.iter().zip(&tel) {
+        let got = read_frames(f, layouts)
+            .map_err(|e| (*k, format!("segment {} is damaged ({e})", f.display())))?;
+        for fr in got {
+            if want.get(i).map(|&s| s as i64) != Some(fr.step) {
+                return Err((
+                    *k,
+                    format!(
+                        "segment {} holds a frame of step {} where step {} was due",
+                        f.display(),
+                        fr.step,
+                        want.get(i).map_or("none".into(), |s| s.to_string())
+                    ),
+                ));
+            }
+            i += 1;
+        }
+        telemetry::read_all(t)
+            .map_err(|e| (*k, format!("segment {} is damaged ({e})", t.display())))?;
+    }
+    if i != want.len() {
+        let k = fk.last().copied().unwrap_or(0);
+        return Err((
+            k,
+            format!(
+                "the segments in {} hold {i} of the {} frames due before step {}",
+                dir.join("segments").display(),
+                want.len(),
+                st.checkpointed_at
+            ),
+        ));
+    }
+    Ok(())
 }
 
 fn fresh_state(spec: &JobSpec, scene: &Scene) -> JobState {

@@ -268,7 +268,20 @@ impl CheckpointDir {
         physics_version: u32,
         job_id: &str,
     ) -> Result<Option<Loaded<T>>, CheckpointError> {
-        let entries = self.list_steps()?;
+        self.load_latest_at_most(physics_version, job_id, u64::MAX)
+    }
+
+    /// As [`load_latest`](Self::load_latest), among the checkpoints of a step
+    /// of at most `max_step` only (the newer ones are left alone): for going
+    /// back to an older checkpoint when what followed it is damaged.
+    pub fn load_latest_at_most<T: serde::de::DeserializeOwned>(
+        &self,
+        physics_version: u32,
+        job_id: &str,
+        max_step: u64,
+    ) -> Result<Option<Loaded<T>>, CheckpointError> {
+        let mut entries = self.list_steps()?;
+        entries.retain(|(step, _)| *step <= max_step);
         let mut warnings = Vec::new();
         let mut newest_damage: Option<(PathBuf, String)> = None;
         let mut damaged = 0usize;
