@@ -7,7 +7,8 @@
 //! `segments/telemetry-<s>.mcap` (the segment starting at step `s` holds what
 //! was produced after the checkpoint at step `s`), `log.txt` (wall-clock facts, not a product), and at
 //! the end `frames.h5`, `telemetry.mcap` and the completion marker `DONE`,
-//! written last. A failed job has `FAILED` with the reason instead.
+//! written last, with the size and SHA-256 of both products. A failed job has
+//! `FAILED` with the reason instead.
 //!
 //! Segments are closed and fsynced before the checkpoint that follows them is
 //! renamed into place; on resume the segments from the checkpoint's segment
