@@ -32,7 +32,7 @@ pub fn run(a: StatusArgs) -> granjet::error::Result<()> {
         );
         return Ok(());
     }
-    let mut counts = [0usize; 5];
+    let mut counts = [0usize; 6];
     let mut queued = 0;
     println!(
         "{:<16}  {:>5}  {:>5}  {:>5}  state",
@@ -45,6 +45,10 @@ pub fn run(a: StatusArgs) -> granjet::error::Result<()> {
             JobState::Partial { progress } => (2, format!("partial ({:.0} %)", 100.0 * progress)),
             JobState::Failed { error } => (3, format!("failed: {error}")),
             JobState::Pending => (4, "pending".to_string()),
+            JobState::Damaged { problem } => (
+                5,
+                format!("damaged: {problem}; `granjet run` runs it again"),
+            ),
         };
         counts[k] += 1;
         let slurm = r.slurm.as_ref().map(|q| {
@@ -69,13 +73,14 @@ pub fn run(a: StatusArgs) -> granjet::error::Result<()> {
         );
     }
     println!(
-        "{} jobs: {} done, {} running, {} partial, {} failed, {} pending{}",
+        "{} jobs: {} done, {} running, {} partial, {} failed, {} pending, {} damaged{}",
         rows.len(),
         counts[0],
         counts[1],
         counts[2],
         counts[3],
         counts[4],
+        counts[5],
         if queued > 0 {
             format!("; {queued} queued or running in Slurm")
         } else {
