@@ -429,7 +429,12 @@ fn damaged_products_of_finished_jobs_are_found_and_made_again() {
     std::fs::write(&tel, (0..n).map(|k| (k * 7 + 3) as u8).collect::<Vec<u8>>()).unwrap();
     let untouched = std::fs::read(job(2).join("log.txt")).unwrap();
 
+    // Sizes show the truncation; the same-length garbage needs --verify.
     let o = w.granjet(&["status", "faults.toml", "--results", "damaged"]);
+    let quick = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(quick.contains("frames.h5 has"), "{quick}");
+    assert!(quick.contains("3 done"), "{quick}");
+    let o = w.granjet(&["status", "faults.toml", "--results", "damaged", "--verify"]);
     let status = String::from_utf8_lossy(&o.stdout).into_owned();
     for k in [0, 1] {
         let row = status.lines().find(|l| l.starts_with(&ids[k])).unwrap();

@@ -16,12 +16,16 @@ pub struct StatusArgs {
     /// Print JSON for scripts.
     #[arg(long)]
     json: bool,
+    /// Also check each finished job's products against the SHA-256 in its
+    /// DONE (reads them all; without it, only their sizes are checked).
+    #[arg(long)]
+    verify: bool,
 }
 
 /// Run it.
 pub fn run(a: StatusArgs) -> granjet::error::Result<()> {
     let c = Campaign::load(&a.campaign)?;
-    let (rows, slurm_note) = status(&c, &a.results);
+    let (rows, slurm_note) = status(&c, &a.results, a.verify);
     if let Some(n) = &slurm_note {
         eprintln!("warning: {n}");
     }

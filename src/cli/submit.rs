@@ -72,7 +72,7 @@ pub fn run(a: SubmitArgs) -> Result<()> {
         checkpoint_seconds: a.checkpoint_seconds,
     };
     res.check()?;
-    let (rows, note) = status(&c, &a.results);
+    let (rows, note) = status(&c, &a.results, false);
     if let Some(n) = note {
         eprintln!("warning: {n}; jobs queued earlier may be submitted again (their locks keep them from running twice)");
     }

@@ -222,8 +222,11 @@ pub enum Finished {
     OtherJob(Option<String>),
 }
 
-/// Check the `DONE` of the job directory `dir` (of job `id`) against its products.
-pub fn finished(dir: &Path, id: &str) -> Finished {
+/// Check the `DONE` of the job directory `dir` (of job `id`) against its
+/// products: their sizes always, their SHA-256 too when `hash` is set (what
+/// `granjet run` does before it skips a job; `granjet status` only with
+/// `--verify`, since hashing reads every product).
+pub fn finished(dir: &Path, id: &str, hash: bool) -> Finished {
     let done = dir.join("DONE");
     let text = match std::fs::read_to_string(&done) {
         Ok(t) => t,
@@ -252,7 +255,12 @@ pub fn finished(dir: &Path, id: &str) -> Finished {
                 done.display()
             ));
         };
-        match digest(&path) {
+        let got = if hash {
+            digest(&path)
+        } else {
+            std::fs::metadata(&path).map(|m| (m.len(), sha.to_string()))
+        };
+        match got {
             Err(e) => return Finished::Damaged(format!("{} cannot be read: {e}", path.display())),
             Ok((n, _)) if n != bytes => {
                 return Finished::Damaged(format!(
@@ -403,7 +411,7 @@ fn unfinish(dir: &Path) -> Result<()> {
 
 fn run_job_dir(spec: &JobSpec, scene: &Scene, ctx: &RunContext) -> Result<Outcome> {
     let dir = ctx.dir;
-    match finished(dir, ctx.id) {
+    match finished(dir, ctx.id, true) {
         Finished::No => {}
         Finished::Intact => return Ok(Outcome::Done(None)),
         Finished::Damaged(why) => {

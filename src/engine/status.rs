@@ -61,7 +61,8 @@ pub struct JobStatus {
 
 /// The status of every job of `c` under `results`, and why Slurm's view is
 /// missing when the campaign has submissions but `squeue` could not be asked.
-pub fn status(c: &Campaign, results: &Path) -> (Vec<JobStatus>, Option<String>) {
+/// Finished products are checked by size, and by SHA-256 with `verify`.
+pub fn status(c: &Campaign, results: &Path, verify: bool) -> (Vec<JobStatus>, Option<String>) {
     let root = crate::engine::campaign::jobs_dir(results, c);
     let mut queue = crate::engine::slurm::queue_view(results, c);
     let rows = c
@@ -71,7 +72,7 @@ pub fn status(c: &Campaign, results: &Path) -> (Vec<JobStatus>, Option<String>) 
             let dir = root.join(&j.id);
             let lock = crate::engine::lock::holder(&dir.join("lock")).filter(|h| h.alive());
             use crate::engine::run::{finished, Finished};
-            let state = if let Some(done) = match finished(&dir, &j.id) {
+            let state = if let Some(done) = match finished(&dir, &j.id, verify) {
                 Finished::No => None,
                 Finished::Intact => Some(JobState::Done),
                 Finished::Damaged(problem) => Some(JobState::Damaged { problem }),
