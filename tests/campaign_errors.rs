@@ -95,7 +95,13 @@ const MISTAKES: &[(&str, &str, &str, &[&str])] = &[
         "dt_over_tc = 0.02",
         "dt_over_tc = 0.5",
         "8:1",
-        &["integrator.dt_over_tc", "unstable"],
+        &[
+            "template.integrator.dt_over_tc",
+            "above the bound 0.1",
+            "2.0 steps",
+            "unstable",
+            "allow_dt_over_tc_above_bound = true",
+        ],
     ),
     (
         "mu_p = [0.0, 0.2]",
@@ -211,6 +217,31 @@ fn each_mistake_has_one_clear_message() {
 }
 
 #[test]
+fn the_step_bound_override_is_explicit_and_changes_no_other_id() {
+    let above = GOOD.replace("dt_over_tc = 0.02", "dt_over_tc = 0.3");
+    assert!(load(&above).is_err());
+    let allowed = load(&above.replace(
+        "dt_over_tc = 0.3",
+        "dt_over_tc = 0.3\nallow_dt_over_tc_above_bound = true",
+    ))
+    .unwrap();
+    assert!(allowed
+        .jobs
+        .iter()
+        .all(|j| j.spec.integrator.allow_dt_over_tc_above_bound));
+    // Written out as false, the override leaves the serialised job, hence
+    // every id, as it was.
+    let a = load(GOOD).unwrap();
+    let b = load(&GOOD.replace(
+        "dt_over_tc = 0.02",
+        "dt_over_tc = 0.02\nallow_dt_over_tc_above_bound = false",
+    ))
+    .unwrap();
+    let ids = |c: &Campaign| c.jobs.iter().map(|j| j.id.clone()).collect::<Vec<_>>();
+    assert_eq!(ids(&a), ids(&b));
+}
+
+#[test]
 fn plan_exits_non_zero_on_a_mistake() {
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("c.toml");
@@ -241,4 +272,5 @@ fn shipped_campaigns_expand() {
     assert_eq!(n("paper.toml"), 490);
     assert_eq!(n("paper-frictionless-bi.toml"), 70);
     assert_eq!(n("smoke.toml"), 8);
+    assert_eq!(n("bursts.toml"), 5);
 }

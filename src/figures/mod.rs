@@ -643,6 +643,55 @@ fn parse_tg(path: &Path, text: &str) -> Result<TgSeries, FigureError> {
     Ok(out)
 }
 
+/// `bursts.csv` and `burst_peaks.csv` of the reduce stage: per run (the key
+/// of [`TgSeries`]) the burst count and the peaks `(t, Tg)`.
+#[derive(Default)]
+struct Bursts {
+    counts: BTreeMap<(Group, F, F, F), u64>,
+    peaks: BTreeMap<(Group, F, F, F), Vec<(f64, f64)>>,
+}
+
+fn run_key(t: &Table, row: &Row) -> Result<(Group, F, F, F), FigureError> {
+    let gc = t.group_cols()?;
+    Ok((
+        t.group(row, gc)?,
+        F(t.num(row, t.col("tc")?)?),
+        F(t.num(row, t.col("phi0")?)?),
+        F(t.num(row, t.col("seed")?)?),
+    ))
+}
+
+fn parse_burst_counts(path: &Path, text: &str) -> Result<Bursts, FigureError> {
+    let t = Table::parse(path, text)?;
+    let cb = t.col("bursts")?;
+    let mut out = Bursts::default();
+    for row in &t.rows {
+        let n = t.num(row, cb)?;
+        if !(n >= 0.0 && n.fract() == 0.0) {
+            return Err(input_err(
+                path,
+                format!("column `bursts` holds {n}, not a count"),
+            ));
+        }
+        out.counts.insert(run_key(&t, row)?, n as u64);
+    }
+    Ok(out)
+}
+
+type BurstPeaks = BTreeMap<(Group, F, F, F), Vec<(f64, f64)>>;
+
+fn parse_burst_peaks(path: &Path, text: &str) -> Result<BurstPeaks, FigureError> {
+    let t = Table::parse(path, text)?;
+    let (ct, cg) = (t.col("t_peak")?, t.col("tg_peak")?);
+    let mut out = BurstPeaks::new();
+    for row in &t.rows {
+        out.entry(run_key(&t, row)?)
+            .or_default()
+            .push((t.num(row, ct)?, t.num(row, cg)?));
+    }
+    Ok(out)
+}
+
 /// One histogram bin of `ejecta.csv`: (angle_lo, angle_hi, count, fraction).
 type Bin = (f64, f64, f64, f64);
 /// `ejecta.csv`: (group, φ̃0) → bins sorted by angle.
@@ -795,6 +844,8 @@ struct Inputs {
     fits: Option<Vec<Fit>>,
     curves: Option<Curves>,
     tg: Option<TgSeries>,
+    /// Burst counts (and peaks, when `burst_peaks.csv` is there too).
+    bursts: Option<Bursts>,
     ejecta: Option<Ejecta>,
     snapshot: Option<Snapshot>,
     /// Names of the snapshot files that are missing (for the skip reason).
@@ -838,8 +889,13 @@ impl Inputs {
             }),
             _ => None,
         };
+        let mut bursts = load(dir, "bursts.csv", parse_burst_counts)?;
+        if let Some(b) = bursts.as_mut() {
+            b.peaks = load(dir, "burst_peaks.csv", parse_burst_peaks)?.unwrap_or_default();
+        }
         Ok(Inputs {
             dir: dir.to_path_buf(),
+            bursts,
             meshes: load(dir, "meshes.csv", parse_meshes)?,
             fits,
             curves: load(dir, "curves.csv", parse_curves)?,
@@ -2315,21 +2371,29 @@ fn fig10_tg_series(inp: &Inputs, c: &mut Collector) {
         .keys()
         .map(|(g, tc)| (g.material.as_str(), *tc))
         .collect();
-    let mut p = PanelB::new("tg", "", "t (d/u0)", "Tg (u0²)");
-    p.panel.y_log = true;
-    for (i, ((g, tc), (phi0, seed))) in pick.iter().enumerate() {
-        let key = (g.clone(), *tc, *phi0, *seed);
-        let pts = tg[&key].clone();
+    let label_of = |g: &Group, tc: F, phi0: F, seed: F| {
         let mut label = String::new();
         if disps.len() > 1 {
             label.push_str(&format!("{}, ", g.dispersity));
         }
         label.push_str(&format!("μp = {}, tc = {}", g.mu_p.0, tc.0));
-        let same_tc_other_mat = mats.iter().any(|(m, t)| *t == *tc && *m != g.material);
+        let same_tc_other_mat = mats.iter().any(|(m, t)| *t == tc && *m != g.material);
         if same_tc_other_mat {
             label.push_str(&format!(", {}", g.material));
         }
         label.push_str(&format!(" ({PHI0} = {}, seed {})", phi0.0, seed.0));
+        label
+    };
+    if let Some(bursts) = &inp.bursts {
+        fig10_with_bursts(tg, bursts, &pick, &label_of, c);
+        return;
+    }
+    let mut p = PanelB::new("tg", "", "t (d/u0)", "Tg (u0²)");
+    p.panel.y_log = true;
+    for (i, ((g, tc), (phi0, seed))) in pick.iter().enumerate() {
+        let key = (g.clone(), *tc, *phi0, *seed);
+        let pts = tg[&key].clone();
+        let label = label_of(g, *tc, *phi0, *seed);
         p.push(label, true, Series::new("", line(color(i), false), pts));
     }
     p.panel.legend = Some(Corner::UpperRight);
@@ -2339,6 +2403,88 @@ fn fig10_tg_series(inp: &Inputs, c: &mut Collector) {
         SINGLE,
         (1, 1),
         vec![p],
+    ));
+}
+
+/// Figure 10 with the reduce stage's burst counts: one panel per run, on
+/// common axes, the detected bursts marked and counted in the legend.
+fn fig10_with_bursts(
+    tg: &TgSeries,
+    bursts: &Bursts,
+    pick: &BTreeMap<(Group, F), (F, F)>,
+    label_of: &dyn Fn(&Group, F, F, F) -> String,
+    c: &mut Collector,
+) {
+    let keys: Vec<(Group, F, F, F)> = pick
+        .iter()
+        .map(|((g, tc), (phi0, seed))| (g.clone(), *tc, *phi0, *seed))
+        .collect();
+    // Common ranges: all of t, whole decades of the positive Tg.
+    let (mut xs, mut ys) = (Span::empty(), Span::empty());
+    for k in &keys {
+        for &(t, v) in &tg[k] {
+            if t.is_finite() && v.is_finite() && v > 0.0 {
+                xs.add(t);
+                ys.add(v.log10());
+            }
+        }
+    }
+    let cols = if keys.len() > 2 { 2 } else { 1 };
+    let rows = keys.len().div_ceil(cols);
+    let mut panels = Vec::new();
+    for (i, k) in keys.iter().enumerate() {
+        let (g, tc, phi0, seed) = k;
+        let count = bursts.counts.get(k);
+        let title = match count {
+            Some(n) => format!(
+                "{}: {n} burst{}",
+                label_of(g, *tc, *phi0, *seed),
+                if *n == 1 { "" } else { "s" }
+            ),
+            None => format!("{}: no burst count", label_of(g, *tc, *phi0, *seed)),
+        };
+        let mut p = PanelB::new(&format!("run{}", i + 1), &title, "t (d/u0)", "Tg (u0²)");
+        p.panel.y_log = true;
+        if xs.ok() && ys.ok() {
+            let yd = ys.decades();
+            p.panel.x_range = Some((xs.0.min(0.0), xs.1));
+            p.panel.y_range = Some((10f64.powf(yd.0), 10f64.powf(yd.1)));
+        }
+        p.push(
+            "Tg",
+            true,
+            Series::new("", line(color(i), false), tg[k].clone()),
+        );
+        if let Some(n) = count {
+            let peaks = bursts.peaks.get(k).cloned().unwrap_or_default();
+            p.push(
+                format!("bursts: {n}"),
+                true,
+                Series::new(
+                    "",
+                    Style::Markers {
+                        color: BLACK,
+                        shape: Shape::Triangle,
+                    },
+                    peaks,
+                ),
+            );
+        }
+        p.panel.legend = Some(Corner::UpperRight);
+        panels.push(p);
+    }
+    let size = (1400, 350 * rows as u32);
+    c.outs.push(series_figure(
+        "fig10_tg_series".into(),
+        format!(
+            "Tg(t) near the centre, layer (a), largest {PHI0}, first seed; bursts: Tg above {} × its running median (±{} d/u0), from t = {}",
+            crate::reduce::bursts::BURST_FACTOR,
+            0.5 * crate::reduce::bursts::BURST_WINDOW,
+            crate::reduce::bursts::BURST_SKIP
+        ),
+        size,
+        (rows, cols),
+        panels,
     ));
 }
 

@@ -9,6 +9,7 @@
 //! | `checks.csv` | the derived relations and the kinetic curve against the data they were not fitted to |
 //! | `steady.csv` | first against second half of the window, per mesh, against the seed spread |
 //! | `tg_center.csv` | `Tg(t)` of the (a)-layer bin `−Δy < y ≤ 0`, per job |
+//! | `bursts.csv`, `burst_peaks.csv` | bursts of that series ([`bursts`]): the count per job, and each burst |
 //! | `ejecta.csv` | ejecta-angle histogram of the deleted grains, per cell |
 //! | `snapshot_grains.csv`, `snapshot_contacts.csv`, `snapshot.json` | one stored frame and its contact forces |
 //! | `REPORT.md` | the fitted laws written out, with a short reading |
@@ -16,6 +17,7 @@
 //! Everything is computed from the jobs' `frames.h5` (`/observables`), in a
 //! fixed order, so the same jobs give the same bytes.
 
+pub mod bursts;
 pub mod fit;
 pub mod kinetic;
 mod laws;
@@ -124,6 +126,8 @@ struct JobData {
     tg: Table,
     exits: Table,
     frames: PathBuf,
+    /// `measure.interval` of the job (d/u0).
+    interval: Real,
 }
 
 /// The ensemble of one mesh of one cell.
@@ -216,7 +220,7 @@ fn col(t: &Table, path: &Path, name: &str) -> Result<usize> {
     })
 }
 
-fn load_job(dir: &Path, seed: u64) -> Result<JobData> {
+fn load_job(dir: &Path, seed: u64, interval: Real) -> Result<JobData> {
     let frames = dir.join("frames.h5");
     let rd = |name: &str| read_table(&frames, name).map_err(Error::Frames);
     Ok(JobData {
@@ -226,6 +230,7 @@ fn load_job(dir: &Path, seed: u64) -> Result<JobData> {
         tg: rd("tg_center")?,
         exits: rd("exits")?,
         frames,
+        interval,
     })
 }
 
@@ -554,6 +559,82 @@ fn tg_csv(cells: &[(Cell, Vec<&JobData>)], tc: &BTreeMap<String, Real>) -> Resul
     Ok(s)
 }
 
+/// `bursts.csv` (one row per job), `burst_peaks.csv` (one row per burst)
+/// and the bursts section of `REPORT.md`.
+fn bursts_csv(
+    cells: &[(Cell, Vec<&JobData>)],
+    tc: &BTreeMap<String, Real>,
+) -> Result<(String, String, String)> {
+    let mut md = format!(
+        "## Bursts of Tg(t) in the (a)-layer bin −Δy < y ≤ 0\n\n\
+         A burst is a run of samples at t ≥ {} d/u0 whose Tg exceeds {} × the running median \
+         of Tg over ±{} d/u0, runs less than {} d/u0 apart counted as one \
+         (`bursts.csv`, each burst in `burst_peaks.csv`).\n\n\
+         | dispersity | μp | material | tc | φ̃0 | seed | samples | median Tg | bursts |\n|---|---|---|---|---|---|---|---|---|\n",
+        bursts::BURST_SKIP,
+        bursts::BURST_FACTOR,
+        0.5 * bursts::BURST_WINDOW,
+        bursts::BURST_MERGE
+    );
+    let mut counts = String::from(
+        "dispersity,mu_p,material,tc,phi0,seed,interval,t_from,t_to,samples,tg_median,bursts\n",
+    );
+    let mut peaks = String::from(
+        "dispersity,mu_p,material,tc,phi0,seed,t_start,t_end,t_peak,tg_peak,baseline\n",
+    );
+    for (cell, jobs) in cells {
+        for j in jobs {
+            let (t, tg) = (col(&j.tg, &j.frames, "t")?, col(&j.tg, &j.frames, "tg")?);
+            let series: Vec<(Real, Real)> = j.tg.rows.iter().map(|r| (r[t], r[tg])).collect();
+            let b = bursts::count_bursts(&series);
+            let key = format!(
+                "{},{},{},{},{},{}",
+                dispersity_name(cell.dispersity),
+                num(cell.mu_p),
+                field(&cell.material),
+                num(tc[&cell.material]),
+                num(cell.phi0),
+                j.seed
+            );
+            let _ = writeln!(
+                counts,
+                "{key},{},{},{},{},{},{}",
+                num(j.interval),
+                num(b.span.0),
+                num(b.span.1),
+                b.samples,
+                num(b.median),
+                b.bursts.len()
+            );
+            let _ = writeln!(
+                md,
+                "| {} | {} | {} | {} | {} | {} | {} | {:.3e} | {} |",
+                dispersity_name(cell.dispersity),
+                cell.mu_p,
+                cell.material,
+                tc[&cell.material],
+                cell.phi0,
+                j.seed,
+                b.samples,
+                b.median,
+                b.bursts.len()
+            );
+            for p in &b.bursts {
+                let _ = writeln!(
+                    peaks,
+                    "{key},{},{},{},{},{}",
+                    num(p.t_start),
+                    num(p.t_end),
+                    num(p.t_peak),
+                    num(p.tg_peak),
+                    num(p.baseline)
+                );
+            }
+        }
+    }
+    Ok((counts, peaks, md))
+}
+
 /// The snapshot of one job: its last stored frame and final contact forces.
 fn snapshot(cell: &Cell, job: &JobData) -> Result<(String, String, String)> {
     let fr = |e: crate::store::h5md::H5mdError| Error::Frames(e);
@@ -624,7 +705,8 @@ pub fn reduce(c: &Campaign, results: &Path) -> Result<ReduceReport> {
                 report.missing.push(j.id.clone());
                 continue;
             }
-            data.push(load_job(&dir, seed)?);
+            let interval = j.spec.measure.clone().unwrap_or_default().interval;
+            data.push(load_job(&dir, seed, interval)?);
         }
         if !data.is_empty() {
             loaded.push((cell, data, e, tc));
@@ -669,6 +751,7 @@ pub fn reduce(c: &Campaign, results: &Path) -> Result<ReduceReport> {
         .max_by(|a, b| a.0.phi0.total_cmp(&b.0.phi0))
         .expect("a loaded cell");
     let (sg, sc, sm) = snapshot(snap_cell, &snap_jobs[0])?;
+    let (bursts_counts, bursts_peaks, bursts_md) = bursts_csv(&jobs_of, &tc)?;
     let dir = results.join(&c.name).join("reduce");
     std::fs::create_dir_all(&dir).map_err(Error::io(&dir))?;
     let files = [
@@ -679,13 +762,15 @@ pub fn reduce(c: &Campaign, results: &Path) -> Result<ReduceReport> {
         ("curves.csv", laws::curves_csv(&cells, &fits)),
         ("checks.csv", laws::checks_csv(&cells, &fits)),
         ("tg_center.csv", tg_csv(&jobs_of, &tc)?),
+        ("bursts.csv", bursts_counts),
+        ("burst_peaks.csv", bursts_peaks),
         ("ejecta.csv", ejecta_csv(&jobs_of)?),
         ("snapshot_grains.csv", sg),
         ("snapshot_contacts.csv", sc),
         ("snapshot.json", sm),
         (
             "REPORT.md",
-            report::markdown(c, &cells, &fits, &report.missing),
+            report::markdown(c, &cells, &fits, &report.missing) + &bursts_md,
         ),
     ];
     for (name, text) in files {

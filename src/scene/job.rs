@@ -279,12 +279,22 @@ pub struct IntegratorSpec {
     /// `ab2` (the source's) or `velocity-verlet`.
     #[serde(default = "default_scheme")]
     pub scheme: Scheme,
-    /// `Δt/tc`.
+    /// `Δt/tc`; at most [`MAX_DT_OVER_TC`] unless
+    /// `allow_dt_over_tc_above_bound` is set.
     #[serde(default = "default_dt_ratio")]
     pub dt_over_tc: Real,
     /// Neighbour-list skin (d). Below the lattice gap (0.1 d) the free jet has no listed pairs.
     #[serde(default = "default_skin")]
     pub skin: Real,
+    /// Accept `dt_over_tc` above [`MAX_DT_OVER_TC`] (for stability studies):
+    /// the numerical-health checks then stop a run that goes wrong. Left out
+    /// of the serialised job when false, so job ids do not change.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub allow_dt_over_tc_above_bound: bool,
+}
+
+fn is_false(b: &bool) -> bool {
+    !*b
 }
 
 fn default_scheme() -> Scheme {
@@ -303,6 +313,7 @@ impl Default for IntegratorSpec {
             scheme: default_scheme(),
             dt_over_tc: default_dt_ratio(),
             skin: default_skin(),
+            allow_dt_over_tc_above_bound: false,
         }
     }
 }
@@ -473,7 +484,12 @@ impl MaterialSpec {
     }
 }
 
-/// Largest `Δt/tc` accepted without `allow_unstable` (AB2 at a few per cent of tc is the source's practice).
+/// Largest `Δt/tc` accepted without `integrator.allow_dt_over_tc_above_bound`.
+///
+/// Above it a contact is resolved by fewer than 10 steps, the restitution
+/// error (first order, `ηn Δt/M = 2 ln(1/e) Δt/tc`) passes 5 % at `e = 0.75`,
+/// and on the reference scene AB2 leaves the bounds of numerical health
+/// (`results/bench/dt_sweep.md`). The source runs at 0.02.
 pub const MAX_DT_OVER_TC: Real = 0.1;
 
 impl JobSpec {
@@ -497,11 +513,14 @@ impl JobSpec {
         };
         let i = &self.integrator;
         fin_pos("integrator.dt_over_tc", i.dt_over_tc)?;
-        if i.dt_over_tc > MAX_DT_OVER_TC {
+        if i.dt_over_tc > MAX_DT_OVER_TC && !i.allow_dt_over_tc_above_bound {
+            let (_, e) = self.material().tc_e();
             return Err(format!(
-                "field `integrator.dt_over_tc` = {} is above {MAX_DT_OVER_TC}: a contact then lasts fewer than {} steps and the integrator is inaccurate or unstable; use 0.02 (the source's value)",
+                "field `integrator.dt_over_tc` = {} is above the bound {MAX_DT_OVER_TC}: a contact would be resolved by {:.1} steps (fewer than {}), the restitution error ~ eta_n dt/M would be {:.1} % (at e = {e:.3}), and the integrator becomes inaccurate or unstable; use 0.02 (the source's value), or set `integrator.allow_dt_over_tc_above_bound = true` to run it anyway (the numerical-health checks then stop a run that goes wrong)",
                 i.dt_over_tc,
-                (1.0 / MAX_DT_OVER_TC) as u32
+                1.0 / i.dt_over_tc,
+                (1.0 / MAX_DT_OVER_TC).round() as u32,
+                100.0 * 2.0 * (1.0 / e).ln() * i.dt_over_tc,
             ));
         }
         if !(i.skin.is_finite() && i.skin >= 0.0) {
@@ -683,6 +702,30 @@ mod tests {
     fn unstable_step_is_refused() {
         let e = parse("[scene.jet]\nphi0 = 0.9\n[material]\ntc = 0.1\ne = 0.75\n[integrator]\ndt_over_tc = 0.3\n")
             .unwrap_err();
-        assert!(e.to_string().contains("dt_over_tc"), "{e}");
+        let e = e.to_string();
+        for w in [
+            "dt_over_tc",
+            "bound 0.1",
+            "3.3 steps",
+            "17.3 %",
+            "allow_dt_over_tc_above_bound",
+        ] {
+            assert!(e.contains(w), "{w}: {e}");
+        }
+        let ok = parse("[scene.jet]\nphi0 = 0.9\n[material]\ntc = 0.1\ne = 0.75\n[integrator]\ndt_over_tc = 0.3\nallow_dt_over_tc_above_bound = true\n")
+            .unwrap();
+        assert!(ok.integrator.allow_dt_over_tc_above_bound);
+    }
+
+    #[test]
+    fn the_override_is_left_out_of_the_serialised_job_when_unset() {
+        let s = parse("[scene.jet]\nphi0 = 0.9\n[material]\ntc = 0.1\ne = 0.75\n").unwrap();
+        let text = serde_json::to_string(&s).unwrap();
+        assert!(!text.contains("allow_dt_over_tc_above_bound"), "{text}");
+        let mut t = s.clone();
+        t.integrator.allow_dt_over_tc_above_bound = true;
+        assert!(serde_json::to_string(&t)
+            .unwrap()
+            .contains("\"allow_dt_over_tc_above_bound\":true"));
     }
 }

@@ -65,3 +65,4 @@ pub fn assert_same_frames(a: &Path, b: &Path) {
         );
     }
 }
+pub mod scan;
