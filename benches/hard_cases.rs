@@ -277,12 +277,17 @@ fn dt_sweep() {
 // Mono-disperse, dense
 // ---------------------------------------------------------------------------
 
+/// End of the mono-disperse runs: half the source's 300, which keeps the
+/// μp = 1.0 run (tc = 0.01) at 750 000 steps.
+const MONO_T_END: f64 = 150.0;
+
 fn mono() {
     let base = JobSpec::load(Path::new("campaigns/jobs/reference.toml")).unwrap();
     let root = work("mono");
     let mut md = String::from(
         "# Dense, crystallizing scenes: mono-disperse grains at φ̃0 = 0.9\n\n\
-         The reference scene (8000 grains, to t = 300, Δt = 0.02 tc, AB2) made mono-disperse, \
+         The reference scene (8000 grains, Δt = 0.02 tc, AB2) made mono-disperse and stopped at \
+         t = 150 (half the source's run, to keep the μp = 1.0 run at 750 000 steps), \
          with the paper campaign's materials: μp = 0 and 0.2 with tc = 0.1, μp = 1.0 with \
          tc = 0.01 (e = 0.75 each). Contacts: touching pairs (`/grains` telemetry, every 1 d/u0); \
          each carries one tangential history in frictional scenes, which is forgotten when the \
@@ -299,6 +304,7 @@ fn mono() {
         spec.material.mu_p = mu;
         spec.material.tc = Some(tc);
         spec.material.e = Some(0.75);
+        spec.run.t_end = MONO_T_END;
         let dir = root.join(format!("mu{mu}"));
         std::fs::create_dir_all(&dir).unwrap();
         let res = run_spec(&dir, &spec);

@@ -97,6 +97,15 @@ fn run_reduce_figures_end_to_end_and_again_identically() {
     let grains = std::fs::read_to_string(reduce.join("snapshot_grains.csv")).unwrap();
     assert!(grains.lines().filter(|l| l.ends_with(",wall")).count() > 10);
 
+    // Burst counts: one row per job, each a whole number.
+    let bursts = std::fs::read_to_string(reduce.join("bursts.csv")).unwrap();
+    assert_eq!(bursts.lines().count(), 1 + 4, "{bursts}");
+    assert!(bursts
+        .lines()
+        .skip(1)
+        .all(|l| l.rsplit(',').next().unwrap().parse::<u64>().is_ok()));
+    assert!(report.contains("## Bursts of Tg(t)"), "{report}");
+
     // Reduce again: the same bytes.
     let first = files(&reduce);
     granjet(&["reduce", "c.toml"], d);

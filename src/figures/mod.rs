@@ -647,11 +647,14 @@ fn parse_tg(path: &Path, text: &str) -> Result<TgSeries, FigureError> {
 /// of [`TgSeries`]) the burst count and the peaks `(t, Tg)`.
 #[derive(Default)]
 struct Bursts {
-    counts: BTreeMap<(Group, F, F, F), u64>,
-    peaks: BTreeMap<(Group, F, F, F), Vec<(f64, f64)>>,
+    counts: BTreeMap<RunKey, u64>,
+    peaks: BurstPeaks,
 }
 
-fn run_key(t: &Table, row: &Row) -> Result<(Group, F, F, F), FigureError> {
+/// One run: (group, tc, φ̃0, seed).
+type RunKey = (Group, F, F, F);
+
+fn run_key(t: &Table, row: &Row) -> Result<RunKey, FigureError> {
     let gc = t.group_cols()?;
     Ok((
         t.group(row, gc)?,
@@ -678,7 +681,7 @@ fn parse_burst_counts(path: &Path, text: &str) -> Result<Bursts, FigureError> {
     Ok(out)
 }
 
-type BurstPeaks = BTreeMap<(Group, F, F, F), Vec<(f64, f64)>>;
+type BurstPeaks = BTreeMap<RunKey, Vec<(f64, f64)>>;
 
 fn parse_burst_peaks(path: &Path, text: &str) -> Result<BurstPeaks, FigureError> {
     let t = Table::parse(path, text)?;
@@ -2415,7 +2418,7 @@ fn fig10_with_bursts(
     label_of: &dyn Fn(&Group, F, F, F) -> String,
     c: &mut Collector,
 ) {
-    let keys: Vec<(Group, F, F, F)> = pick
+    let keys: Vec<RunKey> = pick
         .iter()
         .map(|((g, tc), (phi0, seed))| (g.clone(), *tc, *phi0, *seed))
         .collect();

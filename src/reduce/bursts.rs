@@ -90,7 +90,8 @@ pub fn count_bursts(series: &[(Real, Real)]) -> BurstCount {
         window.clear();
         window.extend(s[lo..hi].iter().map(|p| p.1));
         let base = median(&mut window);
-        if !(tg > BURST_FACTOR * base) {
+        // `tg` is finite; a NaN baseline cannot occur (the window holds `tg`).
+        if tg <= BURST_FACTOR * base {
             continue;
         }
         match bursts.last_mut() {
