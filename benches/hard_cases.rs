@@ -460,16 +460,16 @@ fn long_run(sys: &mut System, n: u64, every: u64, offset: f64) -> Long {
     let e = |s: &mut System| s.energy().total() - offset;
     let e0 = e(sys);
     let samples = n / every;
-    let block = (samples / 100).max(1);
-    let (mut max_rel, mut first, mut last) = (0.0f64, 0.0, 0.0);
-    let (mut lf, mut ll) = ((0.0, 0.0), (0.0, 0.0));
+    let mut max_rel = 0.0f64;
     let (mut contact_steps, mut grain_steps) = (0.0, 0.0);
     let start = Instant::now();
     let mut stopped = None;
     let jets = (0..sys.grains.len())
         .filter(|&k| matches!(sys.grains.kind[k], granjet::dem::grains::Kind::Jet))
         .count() as f64;
-    for k in 0..samples {
+    // (step, E) of every sample taken, up to a stop.
+    let mut rec: Vec<(f64, f64)> = Vec::with_capacity(samples as usize);
+    for _ in 0..samples {
         sys.run(every);
         let v = e(sys);
         if !v.is_finite() || v > 10.0 * e0 {
@@ -483,24 +483,22 @@ fn long_run(sys: &mut System, n: u64, every: u64, offset: f64) -> Long {
         contact_steps += sys.monitor.contacts as f64;
         grain_steps += jets;
         max_rel = max_rel.max((v - e0).abs() / e0);
-        if k < block {
-            first += v / block as f64;
-            lf.0 += v.ln() / block as f64;
-            lf.1 += sys.step as f64 / block as f64;
-        }
-        if k >= samples - block {
-            last += v / block as f64;
-            ll.0 += v.ln() / block as f64;
-            ll.1 += sys.step as f64 / block as f64;
-        }
+        rec.push((sys.step as f64, v));
     }
+    // The first and the last 1 % of the samples taken (of a stopped run:
+    // of those before the stop).
+    let block = (rec.len() / 100).max(1).min(rec.len());
+    let mean = |part: &[(f64, f64)], f: &dyn Fn(&(f64, f64)) -> f64| {
+        part.iter().map(f).sum::<f64>() / part.len().max(1) as f64
+    };
+    let (head, tail) = (&rec[..block], &rec[rec.len() - block..]);
     Long {
         e0,
         max_rel,
-        first,
-        last,
-        ln_first: lf,
-        ln_last: ll,
+        first: mean(head, &|p| p.1),
+        last: mean(tail, &|p| p.1),
+        ln_first: (mean(head, &|p| p.1.ln()), mean(head, &|p| p.0)),
+        ln_last: (mean(tail, &|p| p.1.ln()), mean(tail, &|p| p.0)),
         wall: start.elapsed().as_secs_f64(),
         steps: sys.step,
         stopped,
@@ -516,7 +514,8 @@ fn energy() {
          Material kn = 498, ηn = 0 (tc = 0.0995 for two unit masses, ω0Δt = π Δt/tc). \
          Energies are the total mechanical energy (kinetic + contact springs), sampled every 37 \
          steps (caged oscillator) or 1000 steps (box); drift compares the means of the first and \
-         the last 1 % of the samples.\n\n",
+         the last 1 % of the samples (of a run stopped at E > 10 E0: of the samples before the stop), \
+         and the rate is the slope of ln E between the two.\n\n",
     );
     let _ = writeln!(md, "{}\n", machine_note());
     md.push_str("## Caged oscillator (a jet grain between two fixed grains, both contacts always closed: ω² = 2kn/m)\n\n");

@@ -96,7 +96,7 @@ const MISTAKES: &[(&str, &str, &str, &[&str])] = &[
         "dt_over_tc = 0.5",
         "8:1",
         &[
-            "template.integrator.dt_over_tc",
+            "in [template]: field `integrator.dt_over_tc` = 0.5",
             "above the bound 0.1",
             "2.0 steps",
             "unstable",
