@@ -30,6 +30,14 @@ fn main() {
         lock.unwrap_or_else(|_| "none".into())
     );
     println!("cargo:rerun-if-changed=Cargo.lock");
-    println!("cargo:rerun-if-changed=.git/HEAD");
-    println!("cargo:rerun-if-changed=.git/index");
+    // The git directory as git names it (in a worktree `.git` is a file);
+    // a path that does not exist would rerun this script on every build.
+    if let Some(git_dir) = run("git", &["rev-parse", "--git-dir"]) {
+        for f in ["HEAD", "index"] {
+            let p = std::path::Path::new(&git_dir).join(f);
+            if p.exists() {
+                println!("cargo:rerun-if-changed={}", p.display());
+            }
+        }
+    }
 }
