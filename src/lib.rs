@@ -9,6 +9,7 @@ pub mod campaign;
 pub mod dem;
 pub mod engine;
 pub mod error;
+pub mod export;
 pub mod figures;
 pub mod math;
 pub mod measure;
