@@ -255,15 +255,15 @@ pub fn export(spec: &JobSpec, job_path: &Path, opts: Options) -> Result<Export> 
         }
         tethered[k] = true;
     }
-    for k in 0..n {
-        if (g.kind[k] == Kind::Wall) != tethered[k] {
+    for (k, &tied) in tethered.iter().enumerate() {
+        if (g.kind[k] == Kind::Wall) != tied {
             return Err(refuse(
                 job_path,
                 format!(
                     "grain {} is {} but {} a tether: the export tethers exactly the wall grains; tether every wall grain and no jet grain (or switch the tethers off)",
                     scene.labels[g.id[k] as usize],
                     if g.kind[k] == Kind::Wall { "a wall grain" } else { "a jet grain" },
-                    if tethered[k] { "has" } else { "has no" }
+                    if tied { "has" } else { "has no" }
                 ),
             ));
         }
