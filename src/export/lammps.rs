@@ -4,7 +4,7 @@
 //! engines can be timed on the same scene.
 //!
 //! The conversions, and what LAMMPS cannot reproduce, are stated in the
-//! script's header (see [`script`]):
+//! header of `in.granjet`:
 //!
 //! - **Dashpots.** granjet's normal force is `Fn = kn δ − ηn (g·n)`; LAMMPS
 //!   `gran/hooke/history` uses `Fn = kn δ − meff γn (g·n)` with the pair's
