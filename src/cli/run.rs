@@ -2,6 +2,7 @@
 
 use clap::Args;
 use granjet::campaign::Campaign;
+use granjet::engine::campaign::RunSummary;
 use granjet::error::Error;
 use std::path::PathBuf;
 
@@ -40,6 +41,19 @@ pub fn run(a: RunArgs) -> granjet::error::Result<()> {
         a.quiet,
         super::wall_interval(a.checkpoint_seconds)?,
     )?;
+    print_summary(&s);
+    if s.interrupted > 0 {
+        return Err(Error::Interrupted(format!(
+            "{} jobs checkpointed; run `granjet run {}` again to resume",
+            s.interrupted,
+            a.campaign.display()
+        )));
+    }
+    failures(&a.campaign, &s)
+}
+
+/// The one-line summary of a run, then each failure with its reason.
+pub(super) fn print_summary(s: &RunSummary) {
     eprintln!(
         "{} done, {} interrupted, {} running elsewhere, {} failed",
         s.done,
@@ -50,22 +64,19 @@ pub fn run(a: RunArgs) -> granjet::error::Result<()> {
     for (id, e) in &s.failed {
         eprintln!("failed: job {id}: {e}");
     }
-    if s.interrupted > 0 {
-        return Err(Error::Interrupted(format!(
-            "{} jobs checkpointed; run `granjet run {}` again to resume",
-            s.interrupted,
-            a.campaign.display()
-        )));
+}
+
+/// An error when any job failed.
+pub(super) fn failures(campaign: &std::path::Path, s: &RunSummary) -> granjet::error::Result<()> {
+    if s.failed.is_empty() {
+        return Ok(());
     }
-    if !s.failed.is_empty() {
-        return Err(Error::input(
-            &a.campaign,
-            None,
-            format!(
-                "{} jobs failed (reasons above and in each job's FAILED file)",
-                s.failed.len()
-            ),
-        ));
-    }
-    Ok(())
+    Err(Error::input(
+        campaign,
+        None,
+        format!(
+            "{} jobs failed (reasons above and in each job's FAILED file)",
+            s.failed.len()
+        ),
+    ))
 }

@@ -240,16 +240,7 @@ pub fn task(a: TaskArgs) -> Result<()> {
         false,
         super::wall_interval(a.checkpoint_seconds)?,
     )?;
-    eprintln!(
-        "{} done, {} interrupted, {} running elsewhere, {} failed",
-        s.done,
-        s.interrupted,
-        s.busy,
-        s.failed.len()
-    );
-    for (id, e) in &s.failed {
-        eprintln!("failed: job {id}: {e}");
-    }
+    super::run::print_summary(&s);
     if s.interrupted > 0 {
         if granjet::engine::signals::time_limit_warned() {
             let t = slurm::requeue_self()?;
@@ -262,15 +253,5 @@ pub fn task(a: TaskArgs) -> Result<()> {
             "checkpointed on TERM; a preempted task is requeued by Slurm, otherwise run `granjet submit --slurm` again".into(),
         ));
     }
-    if !s.failed.is_empty() {
-        return Err(Error::input(
-            &a.campaign,
-            None,
-            format!(
-                "{} jobs failed (reasons above and in each job's FAILED file)",
-                s.failed.len()
-            ),
-        ));
-    }
-    Ok(())
+    super::run::failures(&a.campaign, &s)
 }
