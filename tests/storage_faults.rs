@@ -19,10 +19,10 @@ use std::process::{Command, Stdio};
 const CAMPAIGN: &str = r#"
 name = "faults"
 [template.jet]
-grains = 250
+grains = 400
 r_jet = 4.0
 [template.run]
-t_end = 40.0
+t_end = 60.0
 [template.output]
 frame_interval = 4.0
 checkpoint_interval = 4.0
@@ -158,6 +158,8 @@ fault_mid_run() {
         sleep 0.01
     done
     kill -STOP $pid
+    # A fault after the job finished would test nothing.
+    if [ -e "$J/DONE" ]; then echo "the job finished before the fault could be applied" >&2; exit 1; fi
     mkdir -p before && cp "$J"/checkpoints/ckpt-*.bin before/
     sed -n 's/^checkpoint .* at step \([0-9]*\).*/\1/p' "$J/log.txt" | tail -n 1 > before/step
     eval "$1"
