@@ -163,7 +163,8 @@ fault_mid_run() {
     mkdir -p before && cp "$J"/checkpoints/ckpt-*.bin before/
     sed -n 's/^checkpoint .* at step \([0-9]*\).*/\1/p' "$J/log.txt" | tail -n 1 > before/step
     eval "$1"
-    kill -CONT $pid
+    # The fault may have killed it already.
+    kill -CONT $pid 2>/dev/null || true
     set +e
     wait $pid
     echo $? > run1.code
