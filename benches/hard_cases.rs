@@ -12,6 +12,8 @@
 //! Work files go to `target/hard-cases/`. On a shared machine prefix with
 //! `nice -n 10`.
 
+#[path = "../tests/common/ab2.rs"]
+mod ab2;
 #[path = "../tests/common/scan.rs"]
 mod scan;
 
@@ -427,19 +429,6 @@ fn gas(dir: &Path, scheme: &str, dt_over_tc: f64) -> System {
     scene(dir, &g, scheme, dt_over_tc)
 }
 
-/// `|ζ|²` of AB2's principal root at `z = iθ` (see tests/physics.rs).
-fn ab2_energy_factor(theta: f64) -> f64 {
-    let (br, bi) = (-1.0, -1.5 * theta);
-    let (dr, di) = (br * br - bi * bi, 2.0 * br * bi - 2.0 * theta);
-    let m = (dr * dr + di * di).sqrt();
-    let (sr, si) = (
-        ((m + dr) / 2.0).sqrt(),
-        di.signum() * ((m - dr) / 2.0).sqrt(),
-    );
-    let (zr, zi) = ((-br + sr) / 2.0, (-bi + si) / 2.0);
-    zr * zr + zi * zi
-}
-
 /// Energy record of a long run: `n` steps sampled every `every` steps.
 struct Long {
     e0: f64,
@@ -531,7 +520,7 @@ fn energy() {
         let theta = omega * sys.dt;
         let l = long_run(&mut sys, N, 37, 498.0 * 0.05 * 0.05);
         let rate = (l.ln_last.0 - l.ln_first.0) / (l.ln_last.1 - l.ln_first.1);
-        let exact = ab2_energy_factor(theta).ln();
+        let exact = ab2::energy_factor(theta).ln();
         let ab2 = scheme == "ab2";
         let _ = writeln!(
             md,

@@ -253,21 +253,6 @@ fn oscillation_energy(sys: &mut granjet::dem::system::System) -> f64 {
     sys.energy().total() - 498.0 * 0.05 * 0.05
 }
 
-/// `|ζ|²` of the principal root of AB2's characteristic polynomial
-/// `ζ² − (1 + 3z/2) ζ + z/2 = 0` at `z = iθ`: the exact energy factor per step.
-fn ab2_energy_factor(theta: f64) -> f64 {
-    // Complex arithmetic by hand: b = −(1 + 1.5 iθ), c = 0.5 iθ, ζ = (−b + √(b² − 4c))/2.
-    let (br, bi) = (-1.0, -1.5 * theta);
-    let (dr, di) = (br * br - bi * bi, 2.0 * br * bi - 2.0 * theta);
-    let m = (dr * dr + di * di).sqrt();
-    let (sr, si) = (
-        ((m + dr) / 2.0).sqrt(),
-        di.signum() * ((m - dr) / 2.0).sqrt(),
-    );
-    let (zr, zi) = ((-br + sr) / 2.0, (-bi + si) / 2.0);
-    zr * zr + zi * zi
-}
-
 #[test]
 fn ab2_elastic_energy_grows_at_the_predicted_rate() {
     // AB2's principal root has |ζ| ≈ 1 + θ⁴/4 (θ = ωΔt): that is model.md's
@@ -277,7 +262,7 @@ fn ab2_elastic_energy_grows_at_the_predicted_rate() {
     let mut scene = caged_oscillator("ab2");
     let sys = &mut scene.system;
     let theta = (2.0f64 * 498.0).sqrt() * sys.dt;
-    let predicted = ab2_energy_factor(theta).ln();
+    let predicted = common::ab2::energy_factor(theta).ln();
     assert!(((predicted / (theta.powi(4) / 2.0)) - 1.0).abs() < 0.02);
     sys.run(1000);
     let (n1, e1) = (sys.step, oscillation_energy(sys));
