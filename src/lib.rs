@@ -20,7 +20,7 @@ pub mod store;
 /// Version of the numerics: bumped whenever a change can alter any
 /// simulated number (contact law, integrator, scene generation, ordering).
 /// It enters every output file and, later, every job id.
-pub const PHYSICS_VERSION: u32 = 1;
+pub const PHYSICS_VERSION: u32 = 2;
 
 /// Build facts recorded in every output file.
 pub mod build_info {

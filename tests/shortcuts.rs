@@ -43,3 +43,53 @@ fn frictionless_shortcut_equals_the_full_law_at_zero_friction() {
         assert!(full.grains.omega.iter().all(|&w| w == 0.0));
     }
 }
+
+fn jet_with(scheme: &str, mu_p: f64) -> Scene {
+    let dir = tempfile::tempdir().unwrap();
+    let job = dir.path().join("j.toml");
+    std::fs::write(
+        &job,
+        format!(
+            "seed = 3\n[scene.jet]\nphi0 = 0.9\ngrains = 600\nr_jet = 5.0\n[material]\ntc = 0.1\ne = 0.75\nmu_p = {mu_p}\n[integrator]\nscheme = \"{scheme}\"\n"
+        ),
+    )
+    .unwrap();
+    let spec = JobSpec::load(&job).unwrap();
+    Scene::build(&spec, &job).unwrap()
+}
+
+#[test]
+fn cruising_shortcut_equals_doing_all_the_work() {
+    // Grains in rigid free flight skip the neighbour search, the contact
+    // loop and the integrator's arithmetic (model.md: work whose result is
+    // zero). Doing that work instead — a brute-force search of the cruising
+    // grains for pairs, their force evaluation and the general update —
+    // must give the same bits, frictionless and frictional, with both
+    // integrators, while the block is handed over to the pile grain by grain.
+    for (scheme, mu_p) in [("ab2", 0.0), ("velocity-verlet", 0.0), ("ab2", 0.4), ("velocity-verlet", 0.4)] {
+        let mut fast = jet_with(scheme, mu_p).system;
+        let mut full = fast.clone();
+        let mut handed_over = 0;
+        let mut last = None;
+        for _ in 0..20 {
+            fast.run(500);
+            full.run_without_cruise_shortcut(500);
+            let len = fast.nlist.cruising();
+            if let Some(l) = last {
+                if len < l {
+                    handed_over += l - len;
+                }
+            }
+            last = Some(len);
+            let what = format!("{scheme}, mu_p = {mu_p}, step {}", fast.step);
+            assert_eq!(fast.nlist.cruising(), full.nlist.cruising(), "{what}: block");
+            assert_eq!(fast.grains.id, full.grains.id, "{what}: order");
+            assert!(fast.grains == full.grains, "{what}: grains differ");
+            assert!(fast.nlist.pairs == full.nlist.pairs, "{what}: pairs differ");
+            assert_eq!(fast.monitor, full.monitor, "{what}: monitor");
+        }
+        assert!(fast.monitor.contacts > 30, "the jet must be on the target");
+        assert!(handed_over > 100, "{scheme}: only {handed_over} grains left the block");
+        assert!(fast.nlist.cruising() > 0, "{scheme}: the block emptied too soon");
+    }
+}

@@ -147,18 +147,27 @@ impl Grains {
     /// `order` may be shorter than the arrays, which drops the grains left out.
     /// `scratch` is reused between calls to avoid allocation.
     pub fn permute(&mut self, order: &[u32], scratch: &mut PermuteScratch) {
-        fn apply<T: Copy>(v: &mut Vec<T>, order: &[u32], tmp: &mut Vec<T>) {
+        self.permute_from(0, order, scratch);
+    }
+
+    /// Re-order the arrays from index `start` on: new index `start + k` takes
+    /// old index `order[k]` (every entry `≥ start`); entries before `start`
+    /// stay where they are, and grains left out of `order` are dropped.
+    pub fn permute_from(&mut self, start: usize, order: &[u32], scratch: &mut PermuteScratch) {
+        fn apply<T: Copy>(v: &mut Vec<T>, start: usize, order: &[u32], tmp: &mut Vec<T>) {
             if v.is_empty() {
                 return;
             }
             tmp.clear();
             tmp.extend(order.iter().map(|&k| v[k as usize]));
-            std::mem::swap(v, tmp);
+            v.truncate(start);
+            v.extend_from_slice(tmp);
         }
+        debug_assert!(order.iter().all(|&k| k as usize >= start));
         let s = scratch;
-        apply(&mut self.id, order, &mut s.u32s);
-        apply(&mut self.kind, order, &mut s.kinds);
-        apply(&mut self.species, order, &mut s.u8s);
+        apply(&mut self.id, start, order, &mut s.u32s);
+        apply(&mut self.kind, start, order, &mut s.kinds);
+        apply(&mut self.species, start, order, &mut s.u8s);
         for v in [
             &mut self.radius,
             &mut self.mass,
@@ -171,7 +180,7 @@ impl Grains {
             &mut self.prev_alpha,
             &mut self.plane_xi,
         ] {
-            apply(v, order, &mut s.reals);
+            apply(v, start, order, &mut s.reals);
         }
         for v in [
             &mut self.pos,
@@ -181,7 +190,7 @@ impl Grains {
             &mut self.prev_acc,
             &mut self.body_force,
         ] {
-            apply(v, order, &mut s.vecs);
+            apply(v, start, order, &mut s.vecs);
         }
     }
 }

@@ -1,4 +1,4 @@
-//! Cell-list neighbour search and the Verlet pair list.
+//! Cell-list neighbour search, the Verlet pair list, and the cruising block.
 //!
 //! Grains are binned into square cells no smaller than the largest
 //! interaction range (`2 R_max + skin`), the arrays are sorted by cell
@@ -9,14 +9,42 @@
 //!
 //! Tangential histories live beside the pairs and are carried from one list
 //! to the next by the pair's stable ids, so a rebuild never changes physics.
+//!
+//! **Cruising grains** (model.md, "What the scene does not need"): jet grains
+//! in rigid free flight — all with one velocity, no force, no neighbour within
+//! `Ri + Rj + skin` — are kept at the front of the arrays, `0..cruise.len`,
+//! ordered along their velocity with the most advanced last. Their relative
+//! positions never change, so they need no neighbour search and no contact
+//! work among themselves; a rebuild only looks for active grains near them
+//! and hands those cruising grains over to the active part (from the end of
+//! the block, which is where the jet meets the pile, so the block itself
+//! rarely moves in memory). Everything is exact: a cruising grain has no
+//! listed pair, its force is zero, and the caller's integrator takes for it
+//! the one step every such grain takes. The rounding of `x + Δx` moves two
+//! cruising grains apart by at most an ulp of their coordinates per step,
+//! some 1e-13 d: the skin is never at risk.
 
-use crate::dem::grains::{Grains, Kind};
-use crate::math::Real;
+use crate::dem::grains::{Grains, Kind, PermuteScratch};
+use crate::math::{Real, V2};
 use serde::{Deserialize, Serialize};
 
-/// Most cells along one axis; a grain beyond is clamped into the edge cell,
-/// which keeps the search correct (clamping never separates neighbours).
+/// Most cells along one axis; beyond, cells grow, which keeps the search
+/// correct (a cell is never smaller than the interaction range).
 const MAX_CELLS_PER_AXIS: usize = 8192;
+
+/// Fewest cruising candidates for which a block is formed.
+const MIN_CRUISE: usize = 64;
+
+/// The grains in rigid free flight: array entries `0..len`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Cruise {
+    /// Number of cruising grains, at the front of the arrays.
+    pub len: u32,
+    /// Their common velocity (bit for bit).
+    pub vel: V2,
+    /// Largest radius the block ever held.
+    pub rmax: Real,
+}
 
 /// The pair list and its build state.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -31,6 +59,8 @@ pub struct NeighborList {
     pub drift: Real,
     /// Number of builds so far.
     pub builds: u64,
+    /// The cruising block.
+    pub cruise: Cruise,
     #[serde(skip)]
     scratch: Scratch,
 }
@@ -42,6 +72,10 @@ struct Scratch {
     count: Vec<u32>,
     start: Vec<u32>,
     order: Vec<u32>,
+    active: Vec<u32>,
+    keep: Vec<u32>,
+    gone: Vec<bool>,
+    near: Vec<bool>,
     old: Vec<(u64, Real)>,
 }
 
@@ -59,8 +93,106 @@ fn pair_key(a: u32, b: u32) -> u64 {
     ((lo as u64) << 32) | hi as u64
 }
 
+/// A bounding box that grows point by point.
+#[derive(Clone, Copy)]
+struct Bounds {
+    x0: Real,
+    y0: Real,
+    x1: Real,
+    y1: Real,
+}
+
+impl Bounds {
+    const EMPTY: Bounds = Bounds {
+        x0: Real::MAX,
+        y0: Real::MAX,
+        x1: Real::MIN,
+        y1: Real::MIN,
+    };
+    #[inline]
+    fn add(&mut self, p: V2) {
+        self.x0 = self.x0.min(p.x);
+        self.y0 = self.y0.min(p.y);
+        self.x1 = self.x1.max(p.x);
+        self.y1 = self.y1.max(p.y);
+    }
+    fn is_empty(&self) -> bool {
+        self.x0 > self.x1
+    }
+}
+
+/// A row-major grid of cells at least `h` wide over a box.
+struct Grid {
+    x0: Real,
+    y0: Real,
+    inv_hx: Real,
+    inv_hy: Real,
+    ncx: usize,
+    ncy: usize,
+}
+
+impl Grid {
+    /// Cells of side `h` over `b` (at least one cell); an axis that would
+    /// need more than [`MAX_CELLS_PER_AXIS`] cells gets wider ones, so a
+    /// grain flung far away (or a span beyond `usize`) still gives a valid,
+    /// if coarse, grid.
+    fn new(b: &Bounds, h: Real) -> Grid {
+        if b.is_empty() {
+            return Grid {
+                x0: 0.0,
+                y0: 0.0,
+                inv_hx: 0.0,
+                inv_hy: 0.0,
+                ncx: 1,
+                ncy: 1,
+            };
+        }
+        let axis = |span: Real| {
+            let cap = (MAX_CELLS_PER_AXIS - 1) as Real;
+            let inv = if span / h > cap { cap / span } else { 1.0 / h };
+            let inv = if inv.is_finite() { inv } else { 0.0 };
+            let n = ((span * inv).min(cap) as usize + 1).min(MAX_CELLS_PER_AXIS);
+            (inv, n)
+        };
+        let (inv_hx, ncx) = axis(b.x1 - b.x0);
+        let (inv_hy, ncy) = axis(b.y1 - b.y0);
+        Grid {
+            x0: b.x0,
+            y0: b.y0,
+            inv_hx,
+            inv_hy,
+            ncx,
+            ncy,
+        }
+    }
+
+    fn len(&self) -> usize {
+        self.ncx * self.ncy
+    }
+
+    /// Cell coordinates of a point inside the box (clamped at the edges).
+    #[inline]
+    fn coords(&self, p: V2) -> (usize, usize) {
+        let cx = (((p.x - self.x0) * self.inv_hx) as usize).min(self.ncx - 1);
+        let cy = (((p.y - self.y0) * self.inv_hy) as usize).min(self.ncy - 1);
+        (cx, cy)
+    }
+
+    /// Cell of a point anywhere, or `None` outside the box.
+    #[inline]
+    fn cell_of(&self, p: V2) -> Option<usize> {
+        let fx = (p.x - self.x0) * self.inv_hx;
+        let fy = (p.y - self.y0) * self.inv_hy;
+        if fx >= 0.0 && fy >= 0.0 && fx < self.ncx as Real && fy < self.ncy as Real {
+            Some(fy as usize * self.ncx + fx as usize)
+        } else {
+            None
+        }
+    }
+}
+
 impl NeighborList {
-    /// An empty list with the given skin; `frictional` decides whether histories are kept.
+    /// An empty list with the given skin.
     pub fn new(skin: Real) -> Self {
         NeighborList {
             skin,
@@ -73,15 +205,24 @@ impl NeighborList {
         self.builds == 0 || 2.0 * self.drift >= self.skin
     }
 
+    /// Number of cruising grains (the first entries of the arrays).
+    pub fn cruising(&self) -> usize {
+        self.cruise.len as usize
+    }
+
     /// Rebuild: drop the grains whose index is in `remove` (sorted, unique),
-    /// sort the rest by cell, list the pairs and carry histories over.
-    /// `keep_history` is true for frictional scenes.
+    /// hand the cruising grains that active grains may reach over to the
+    /// active part, sort the active grains by cell, list their pairs and
+    /// carry histories over. `keep_history` is true for frictional scenes.
+    /// With `check_cruise`, the cruising grains are also searched for pairs
+    /// (by brute force; for tests of the shortcut): any found is appended.
     pub fn rebuild(
         &mut self,
         grains: &mut Grains,
         remove: &[u32],
         keep_history: bool,
-        permute: &mut crate::dem::grains::PermuteScratch,
+        permute: &mut PermuteScratch,
+        check_cruise: bool,
     ) {
         let s = &mut self.scratch;
         // 1. Histories of touching pairs, keyed by stable ids.
@@ -98,75 +239,155 @@ impl NeighborList {
             s.old.sort_unstable_by_key(|e| e.0);
         }
 
-        // 2. Cells of the grains kept.
         let n = grains.len();
-        let mut rmax: Real = 0.0;
-        let (mut x0, mut y0, mut x1, mut y1) = (Real::MAX, Real::MAX, Real::MIN, Real::MIN);
-        for k in 0..n {
-            let p = grains.pos[k];
-            x0 = x0.min(p.x);
-            y0 = y0.min(p.y);
-            x1 = x1.max(p.x);
-            y1 = y1.max(p.y);
-            rmax = rmax.max(grains.radius[k]);
-        }
-        let h = 2.0 * rmax + self.skin;
-        let inv_h = 1.0 / h;
-        let (ncx, ncy) = if n == 0 {
-            (1, 1)
-        } else {
-            // Capped as floats, so a grain flung far away (or a span beyond
-            // usize) still gives a valid, if coarse, grid.
-            let cells = |span: Real| {
-                ((span * inv_h).min((MAX_CELLS_PER_AXIS - 1) as Real) as usize + 1)
-                    .min(MAX_CELLS_PER_AXIS)
-            };
-            (cells(x1 - x0), cells(y1 - y0))
-        };
-        let ncell = ncx * ncy;
-        s.cell.clear();
-        s.cell.extend(grains.pos.iter().map(|p| {
-            let cx = (((p.x - x0) * inv_h) as usize).min(ncx - 1);
-            let cy = (((p.y - y0) * inv_h) as usize).min(ncy - 1);
-            (cy * ncx + cx) as u32
-        }));
-        let mut ri = 0;
+        let nb0 = self.cruise.len as usize;
+        s.gone.clear();
+        s.gone.resize(n, false);
         for &k in remove {
-            s.cell[k as usize] = u32::MAX;
-            ri += 1;
+            s.gone[k as usize] = true;
         }
-        debug_assert_eq!(ri, remove.len());
 
-        // 3. Stable counting sort by cell.
+        // 2. The active grains kept, and the range of interaction.
+        let mut bounds = Bounds::EMPTY;
+        let mut rmax: Real = 0.0;
+        for k in nb0..n {
+            if !s.gone[k] {
+                bounds.add(grains.pos[k]);
+                rmax = rmax.max(grains.radius[k]);
+            }
+        }
+        let h = 2.0 * rmax.max(self.cruise.rmax) + self.skin;
+
+        // 3. Cruising grains within reach of an active grain (closer than
+        //    `Ri + Rj + skin`) become active. Active grains are binned on a
+        //    grid one cell wider than they reach; the 3 × 3 cells around each
+        //    are marked, and only a cruising grain in a marked cell is
+        //    measured against the active grains of its neighbourhood.
+        s.active.clear();
+        s.keep.clear();
+        if nb0 > 0 && !bounds.is_empty() {
+            let wide = Bounds {
+                x0: bounds.x0 - h,
+                y0: bounds.y0 - h,
+                x1: bounds.x1 + h,
+                y1: bounds.y1 + h,
+            };
+            let grid = Grid::new(&wide, h);
+            let ncell = grid.len();
+            s.near.clear();
+            s.near.resize(ncell, false);
+            s.cell.clear();
+            s.count.clear();
+            s.count.resize(ncell + 1, 0);
+            for k in nb0..n {
+                if !s.gone[k] {
+                    let (cx, cy) = grid.coords(grains.pos[k]);
+                    for y in cy.saturating_sub(1)..=(cy + 1).min(grid.ncy - 1) {
+                        let row = y * grid.ncx;
+                        for x in cx.saturating_sub(1)..=(cx + 1).min(grid.ncx - 1) {
+                            s.near[row + x] = true;
+                        }
+                    }
+                    let c = cy * grid.ncx + cx;
+                    s.cell.push(c as u32);
+                    s.count[c + 1] += 1;
+                } else {
+                    s.cell.push(u32::MAX);
+                }
+            }
+            for c in 0..ncell {
+                s.count[c + 1] += s.count[c];
+            }
+            s.start.clear();
+            s.start.extend_from_slice(&s.count);
+            s.order.clear();
+            s.order.resize(s.count[ncell] as usize, 0);
+            for (q, &c) in s.cell.iter().enumerate() {
+                if c != u32::MAX {
+                    let slot = &mut s.count[c as usize];
+                    s.order[*slot as usize] = (nb0 + q) as u32;
+                    *slot += 1;
+                }
+            }
+            let skin = self.skin;
+            for k in 0..nb0 {
+                if s.gone[k] {
+                    continue;
+                }
+                let p = grains.pos[k];
+                let reached = grid.cell_of(p).is_some_and(|c| {
+                    if !s.near[c] {
+                        return false;
+                    }
+                    let (cx, cy) = (c % grid.ncx, c / grid.ncx);
+                    let reach = grains.radius[k] + skin;
+                    (cy.saturating_sub(1)..=(cy + 1).min(grid.ncy - 1)).any(|y| {
+                        let lo = y * grid.ncx + cx.saturating_sub(1);
+                        let hi = y * grid.ncx + (cx + 1).min(grid.ncx - 1);
+                        s.order[s.start[lo] as usize..s.start[hi + 1] as usize]
+                            .iter()
+                            .any(|&j| {
+                                let cut = reach + grains.radius[j as usize];
+                                (p - grains.pos[j as usize]).norm2() < cut * cut
+                            })
+                    })
+                });
+                if reached {
+                    s.active.push(k as u32);
+                    bounds.add(p);
+                } else {
+                    s.keep.push(k as u32);
+                }
+            }
+        } else {
+            s.keep.extend((0..nb0).filter(|&k| !s.gone[k]).map(|k| k as u32));
+        }
+        let nb1 = s.keep.len();
+        // The block stays in place when its survivors are its first entries.
+        let prefix = s.keep.last().is_none_or(|&k| k as usize + 1 == nb1);
+        s.active.extend((nb0..n).filter(|&k| !s.gone[k]).map(|k| k as u32));
+
+        // 4. Stable counting sort of the active grains by cell.
+        let grid = Grid::new(&bounds, h);
+        let ncell = grid.len();
+        s.cell.clear();
+        s.cell.extend(s.active.iter().map(|&k| {
+            let (cx, cy) = grid.coords(grains.pos[k as usize]);
+            (cy * grid.ncx + cx) as u32
+        }));
         s.count.clear();
         s.count.resize(ncell + 1, 0);
         for &c in &s.cell {
-            if c != u32::MAX {
-                s.count[c as usize + 1] += 1;
-            }
+            s.count[c as usize + 1] += 1;
         }
         for c in 0..ncell {
             s.count[c + 1] += s.count[c];
         }
         s.start.clear();
-        s.start.extend_from_slice(&s.count);
+        s.start.extend(s.count.iter().map(|&c| c + nb1 as u32));
         s.order.clear();
-        s.order.resize(n - remove.len(), 0);
-        for (k, &c) in s.cell.iter().enumerate() {
-            if c != u32::MAX {
-                let slot = &mut s.count[c as usize];
-                s.order[*slot as usize] = k as u32;
-                *slot += 1;
-            }
+        s.order.resize(s.active.len(), 0);
+        for (&k, &c) in s.active.iter().zip(&s.cell) {
+            let slot = &mut s.count[c as usize];
+            s.order[*slot as usize] = k;
+            *slot += 1;
         }
-        grains.permute(&s.order, permute);
+        if prefix {
+            // The block kept its place: only the active part moves.
+            grains.permute_from(nb1, &s.order, permute);
+        } else {
+            s.keep.extend_from_slice(&s.order);
+            grains.permute_from(0, &s.keep, permute);
+        }
+        self.cruise.len = nb1 as u32;
 
-        // 4. Pairs, half stencil: same cell (j > i), +x, and the three cells of the next row.
+        // 5. Pairs, half stencil: same cell (j > i), +x, and the three cells of the next row.
         self.pairs.clear();
         let skin = self.skin;
         let pos = &grains.pos;
         let rad = &grains.radius;
         let kind = &grains.kind;
+        let (ncx, ncy) = (grid.ncx, grid.ncy);
         for cy in 0..ncy {
             for cx in 0..ncx {
                 let c = cy * ncx + cx;
@@ -174,7 +395,7 @@ impl NeighborList {
                 if a0 == a1 {
                     continue;
                 }
-                let mut stencil = [(0usize, 0usize); 4];
+                let mut stencil = [(0usize, 0usize); 2];
                 let mut ns = 0;
                 if cx + 1 < ncx {
                     stencil[ns] = (s.start[c + 1] as usize, s.start[c + 2] as usize);
@@ -210,8 +431,18 @@ impl NeighborList {
                 }
             }
         }
+        if check_cruise {
+            for i in 0..nb1 {
+                for j in 0..grains.len() {
+                    let cut = rad[i] + skin + rad[j];
+                    if j != i && (j > i || j >= nb1) && (pos[i] - pos[j]).norm2() < cut * cut {
+                        self.pairs.push([i as u32, j as u32]);
+                    }
+                }
+            }
+        }
 
-        // 5. Histories, by stable ids.
+        // 6. Histories, by stable ids.
         self.xi.clear();
         if keep_history {
             let old = &s.old;
@@ -225,6 +456,133 @@ impl NeighborList {
         }
         self.drift = 0.0;
         self.builds += 1;
+    }
+
+    /// Drop the grains whose index is in `remove` (sorted, unique) without a
+    /// rebuild: the arrays close up in order, and the pairs of the grains
+    /// left keep their order and histories. The list stays valid: deleting
+    /// grains brings no pair closer.
+    pub fn remove(&mut self, grains: &mut Grains, remove: &[u32], permute: &mut PermuteScratch) {
+        let Some(&first) = remove.first() else {
+            return;
+        };
+        let n = grains.len();
+        let s = &mut self.scratch;
+        // New index of each old one from `first` on (u32::MAX: removed).
+        s.order.clear();
+        s.cell.clear();
+        let mut r = 0;
+        for k in first as usize..n {
+            if r < remove.len() && remove[r] as usize == k {
+                s.cell.push(u32::MAX);
+                r += 1;
+            } else {
+                s.cell.push((k - r) as u32);
+                s.order.push(k as u32);
+            }
+        }
+        grains.permute_from(first as usize, &s.order, permute);
+        let new_index = |k: u32| {
+            if k < first {
+                k
+            } else {
+                s.cell[(k - first) as usize]
+            }
+        };
+        let keep_history = !self.xi.is_empty();
+        let mut w = 0;
+        for p in 0..self.pairs.len() {
+            let [i, j] = self.pairs[p];
+            let (a, b) = (new_index(i), new_index(j));
+            if a != u32::MAX && b != u32::MAX {
+                self.pairs[w] = [a, b];
+                if keep_history {
+                    self.xi[w] = self.xi[p];
+                }
+                w += 1;
+            }
+        }
+        self.pairs.truncate(w);
+        if keep_history {
+            self.xi.truncate(w);
+        }
+        let in_block = remove.iter().take_while(|&&k| k < self.cruise.len).count();
+        self.cruise.len -= in_block as u32;
+    }
+
+    /// Form the cruising block from the grains `candidate` accepts that have
+    /// no listed pair (call right after a build, with no block yet): the
+    /// largest group of them sharing one velocity, bit for bit, if it has at
+    /// least [`MIN_CRUISE`] grains. They move to the front of the arrays,
+    /// ordered along that velocity; the pairs are renumbered. Returns true
+    /// when a block was formed (the caller then rebuilds, which hands the
+    /// grains near active ones back).
+    pub fn form_cruise(
+        &mut self,
+        grains: &mut Grains,
+        permute: &mut PermuteScratch,
+        candidate: impl Fn(usize) -> bool,
+    ) -> bool {
+        let n = grains.len();
+        if self.cruise.len != 0 || n < MIN_CRUISE {
+            return false;
+        }
+        let mut paired = vec![false; n];
+        for p in &self.pairs {
+            paired[p[0] as usize] = true;
+            paired[p[1] as usize] = true;
+        }
+        let bits = |v: V2| (v.x.to_bits(), v.y.to_bits());
+        let mut cand: Vec<u32> = (0..n)
+            .filter(|&k| !paired[k] && candidate(k))
+            .map(|k| k as u32)
+            .collect();
+        if cand.len() < MIN_CRUISE {
+            return false;
+        }
+        // The most common velocity (the smallest bit pattern among equals).
+        let mut vels: Vec<(u64, u64)> = cand.iter().map(|&k| bits(grains.vel[k as usize])).collect();
+        vels.sort_unstable();
+        let (mut best, mut best_len, mut run) = (vels[0], 0usize, 0usize);
+        for w in 0..vels.len() {
+            run = if w > 0 && vels[w] == vels[w - 1] { run + 1 } else { 1 };
+            if run > best_len {
+                (best, best_len) = (vels[w], run);
+            }
+        }
+        if best_len < MIN_CRUISE {
+            return false;
+        }
+        cand.retain(|&k| bits(grains.vel[k as usize]) == best);
+        let vel = grains.vel[cand[0] as usize];
+        let advance = |k: u32| grains.pos[k as usize].dot(vel);
+        cand.sort_by(|&a, &b| advance(a).total_cmp(&advance(b)).then(a.cmp(&b)));
+        let mut is_block = vec![false; n];
+        for &k in &cand {
+            is_block[k as usize] = true;
+        }
+        let rmax = cand
+            .iter()
+            .map(|&k| grains.radius[k as usize])
+            .fold(0.0, Real::max);
+        let mut order = cand;
+        let nb = order.len();
+        order.extend((0..n as u32).filter(|&k| !is_block[k as usize]));
+        let mut new_index = vec![0u32; n];
+        for (new, &old) in order.iter().enumerate() {
+            new_index[old as usize] = new as u32;
+        }
+        grains.permute_from(0, &order, permute);
+        for p in &mut self.pairs {
+            let (a, b) = (new_index[p[0] as usize], new_index[p[1] as usize]);
+            *p = [a.min(b), a.max(b)];
+        }
+        self.cruise = Cruise {
+            len: nb as u32,
+            vel,
+            rmax,
+        };
+        true
     }
 }
 

@@ -10,7 +10,7 @@ use crate::dem::contact::{
     self, stored_energy, Coulomb, LawCoefficients, NoFriction, Plane, Side, Tangential,
 };
 use crate::dem::exits::{ExitBox, ExitRecord};
-use crate::dem::grains::{Grains, PermuteScratch};
+use crate::dem::grains::{Grains, Kind, PermuteScratch};
 use crate::dem::material::Material;
 use crate::dem::neighbor::NeighborList;
 use crate::dem::rng::Rng;
@@ -138,6 +138,8 @@ struct Work {
     resolved: bool,
     /// Buffers of the multi-threaded step (unused by the serial one).
     par: par::Scratch,
+    /// Do the work the cruising shortcut skips (tests of the shortcut).
+    no_skip: bool,
 }
 
 /// Everything a scene gives to make a [`System`].
@@ -249,6 +251,25 @@ impl System {
         }
     }
 
+    /// Advance by `n` steps doing the work the cruising shortcut skips: the
+    /// cruising grains are searched for pairs (by brute force), take their
+    /// force evaluation and the integrator's general update. It must give
+    /// the same bits as [`System::run`] (for tests and benchmarks).
+    pub fn run_without_cruise_shortcut(&mut self, n: u64) {
+        self.work.no_skip = true;
+        self.run(n);
+        self.work.no_skip = false;
+    }
+
+    /// First grain of the active part: `0..k` cruise (none when the shortcut is off).
+    fn first_active(&self) -> usize {
+        if self.work.no_skip {
+            0
+        } else {
+            self.nlist.cruising()
+        }
+    }
+
     fn run_with<T: Tangential, const VERLET: bool>(&mut self, n: u64) {
         for _ in 0..n {
             if VERLET {
@@ -281,16 +302,25 @@ impl System {
         }
     }
 
-    /// Rebuild the pair list if the grains moved too far or some left; resolve indices.
+    /// Rebuild the pair list if the grains moved too far; delete the grains
+    /// that left; resolve indices.
     fn refresh_list<T: Tangential>(&mut self) {
-        if self.nlist.stale() || !self.pending_exit.is_empty() {
+        if self.nlist.stale() {
             self.rebuild::<T>();
+        } else if !self.pending_exit.is_empty() {
+            let remove = self.record_exits();
+            self.nlist
+                .remove(&mut self.grains, &remove, &mut self.work.permute);
+            self.pending_exit = remove;
+            self.pending_exit.clear();
+            self.resolve();
         } else if !self.work.resolved {
             self.resolve();
         }
     }
 
-    fn rebuild<T: Tangential>(&mut self) {
+    /// Record the grains found outside the exit box (sorted, unique indices).
+    fn record_exits(&mut self) -> Vec<u32> {
         let mut remove = std::mem::take(&mut self.pending_exit);
         remove.sort_unstable();
         remove.dedup();
@@ -309,11 +339,66 @@ impl System {
                 self.energy_exited += 0.5 * g.omega[k] * g.omega[k] / g.inv_inertia[k];
             }
         }
-        self.nlist
-            .rebuild(&mut self.grains, &remove, T::ON, &mut self.work.permute);
+        remove
+    }
+
+    fn rebuild<T: Tangential>(&mut self) {
+        let mut remove = self.record_exits();
+        let check = self.work.no_skip;
+        self.nlist.rebuild(
+            &mut self.grains,
+            &remove,
+            T::ON,
+            &mut self.work.permute,
+            check,
+        );
         remove.clear();
         self.pending_exit = remove;
+        if self.nlist.builds == 1 && self.form_cruise::<T>() {
+            self.nlist
+                .rebuild(&mut self.grains, &[], T::ON, &mut self.work.permute, check);
+        }
         self.resolve();
+    }
+
+    /// Put the grains in rigid free flight into the cruising block (at the
+    /// first build). A grain qualifies when nothing but contacts could act on
+    /// it (no plane, no body force, no tether or bond), it is a jet grain, its
+    /// current and previous derivatives are exactly zero, its velocity equals
+    /// its previous one, and the integrator's update leaves its velocity (and
+    /// rotation) bit for bit unchanged.
+    fn form_cruise<T: Tangential>(&mut self) -> bool {
+        if self.plane.is_some() || !self.grains.body_force.is_empty() {
+            return false;
+        }
+        let mut pinned = vec![false; self.grains.len()];
+        let ids = self.tethers.iter().map(|t| t.grain);
+        for id in ids.chain(self.bonds.iter().flat_map(|b| [b.a, b.b])) {
+            if let Some(p) = pinned.get_mut(id as usize) {
+                *p = true;
+            }
+        }
+        let g = &self.grains;
+        let zero = |v: V2| v.x.to_bits() == 0 && v.y.to_bits() == 0;
+        let same = |a: V2, b: V2| a.x.to_bits() == b.x.to_bits() && a.y.to_bits() == b.y.to_bits();
+        let candidate = |k: usize| {
+            g.kind[k] == Kind::Jet
+                && g.inv_mass[k] > 0.0
+                && !pinned.get(g.id[k] as usize).copied().unwrap_or(true)
+                && same(g.vel[k], g.prev_vel[k])
+                && same(g.vel[k] + V2::ZERO, g.vel[k])
+                && g.vel[k].norm2().is_finite()
+                && zero(g.acc[k])
+                && zero(g.prev_acc[k])
+                && (!T::ON
+                    || ([g.omega[k], g.prev_omega[k], g.alpha[k], g.prev_alpha[k]]
+                        .iter()
+                        .all(|w| w.to_bits() == 0)
+                        && (g.angle[k] + 0.0).to_bits() == g.angle[k].to_bits()))
+        };
+        let ok: Vec<bool> = (0..g.len()).map(candidate).collect();
+        self.nlist
+            .form_cruise(&mut self.grains, &mut self.work.permute, |k| ok[k])
     }
 
     /// Recompute the id → index map and the tether and bond indices.
@@ -372,16 +457,18 @@ impl System {
         if !advance {
             law.dt = 0.0;
         }
+        // Cruising grains feel nothing: their `a` and `α` stay exactly zero.
+        let k0 = self.first_active();
         let g = &mut self.grains;
         let n = g.len();
         // Forces accumulate in `acc` and torques in `alpha`, scaled at the end.
         if g.body_force.is_empty() {
-            g.acc.fill(V2::ZERO);
+            g.acc[k0..].fill(V2::ZERO);
         } else {
             g.acc.copy_from_slice(&g.body_force);
         }
         if T::ON {
-            g.alpha.fill(0.0);
+            g.alpha[k0..].fill(0.0);
         }
         let mut worst_ratio = self.monitor.window_overlap.ratio;
         let mut worst_pair: Option<[u32; 2]> = None;
@@ -472,12 +559,12 @@ impl System {
                 g.acc[kb] -= f;
             }
         }
-        for k in 0..n {
-            g.acc[k] = g.inv_mass[k] * g.acc[k];
+        for (a, &w) in g.acc[k0..].iter_mut().zip(&g.inv_mass[k0..]) {
+            *a = w * *a;
         }
         if T::ON {
-            for k in 0..n {
-                g.alpha[k] *= g.inv_inertia[k];
+            for (a, &w) in g.alpha[k0..].iter_mut().zip(&g.inv_inertia[k0..]) {
+                *a *= w;
             }
         }
         if let Some([a, b]) = worst_pair {
@@ -495,98 +582,128 @@ impl System {
         self.monitor.contacts = contacts;
     }
 
-    /// Track the displacement bound, exits and non-finite values after a position update.
-    #[inline(always)]
-    fn after_move(&mut self, max_dx2: Real, bad: bool) {
+    /// Track the displacement bound, exits and non-finite values after a
+    /// position update (`outside`: some grain may have left the exit box).
+    fn after_move(&mut self, max_dx2: Real, bad: bool, outside: bool) {
         self.nlist.drift += max_dx2.sqrt();
         if bad && self.monitor.non_finite_step.is_none() {
             self.monitor.non_finite_step = Some(self.step);
         }
+        if let (true, Some(b)) = (outside, &self.exit_box) {
+            let pos = &self.grains.pos;
+            self.pending_exit
+                .extend((0..pos.len()).filter(|&k| !b.contains(pos[k])).map(|k| k as u32));
+        }
+    }
+
+    /// Move the cruising grains `0..k0` by the one displacement `dx` they all
+    /// take; returns (`|dx|²`, non-finite, some may have left).
+    fn cruise_move(&mut self, k0: usize, dx: V2) -> (Real, bool, bool) {
+        if k0 == 0 {
+            return (0.0, false, false);
+        }
+        let mut outside = false;
+        let bx = self.exit_box;
+        for p in &mut self.grains.pos[..k0] {
+            *p = *p + dx;
+            if let Some(b) = &bx {
+                outside |= !b.contains(*p);
+            }
+        }
+        let dx2 = dx.norm2();
+        (dx2, !(dx2 + self.nlist.cruise.vel.norm2()).is_finite(), outside)
     }
 
     fn ab2_update<T: Tangential>(&mut self) {
         let h = 0.5 * self.dt;
+        let k0 = self.first_active();
+        // Cruising grains: v = v(n−1) = V and a = a(n−1) = 0, so v stays V.
+        let vc = self.nlist.cruise.vel;
+        let (mut max_dx2, mut bad, mut outside) = self.cruise_move(k0, h * (3.0 * vc - vc));
         let g = &mut self.grains;
-        let n = g.len();
         let bx = self.exit_box;
-        let mut max_dx2: Real = 0.0;
-        let mut bad = false;
-        for k in 0..n {
-            let v = g.vel[k];
-            let a = g.acc[k];
-            let dx = h * (3.0 * v - g.prev_vel[k]);
-            let p = g.pos[k] + dx;
-            let nv = v + h * (3.0 * a - g.prev_acc[k]);
-            g.pos[k] = p;
-            g.vel[k] = nv;
-            g.prev_vel[k] = v;
-            g.prev_acc[k] = a;
+        let n = g.len();
+        let (pos, vel, acc) = (&mut g.pos[k0..n], &mut g.vel[k0..n], &g.acc[k0..n]);
+        let (pv, pa) = (&mut g.prev_vel[k0..n], &mut g.prev_acc[k0..n]);
+        for k in 0..pos.len() {
+            let v = vel[k];
+            let a = acc[k];
+            let dx = h * (3.0 * v - pv[k]);
+            let p = pos[k] + dx;
+            let nv = v + h * (3.0 * a - pa[k]);
+            pos[k] = p;
+            vel[k] = nv;
+            pv[k] = v;
+            pa[k] = a;
             let dx2 = dx.norm2();
             bad |= !(dx2 + nv.norm2()).is_finite();
             max_dx2 = max_dx2.max(dx2);
             if let Some(b) = &bx {
-                if !b.contains(p) {
-                    self.pending_exit.push(k as u32);
-                }
+                outside |= !b.contains(p);
             }
         }
         if T::ON {
-            for k in 0..n {
-                let w = g.omega[k];
-                let al = g.alpha[k];
-                g.angle[k] += h * (3.0 * w - g.prev_omega[k]);
-                let nw = w + h * (3.0 * al - g.prev_alpha[k]);
-                g.omega[k] = nw;
-                g.prev_omega[k] = w;
-                g.prev_alpha[k] = al;
+            let (angle, omega, alpha) = (&mut g.angle[k0..n], &mut g.omega[k0..n], &g.alpha[k0..n]);
+            let (pw, pal) = (&mut g.prev_omega[k0..n], &mut g.prev_alpha[k0..n]);
+            for k in 0..angle.len() {
+                let w = omega[k];
+                let al = alpha[k];
+                angle[k] += h * (3.0 * w - pw[k]);
+                let nw = w + h * (3.0 * al - pal[k]);
+                omega[k] = nw;
+                pw[k] = w;
+                pal[k] = al;
                 bad |= !nw.is_finite();
             }
         }
-        self.after_move(max_dx2, bad);
+        self.after_move(max_dx2, bad, outside);
     }
 
     fn verlet_kick_drift<T: Tangential>(&mut self) {
         let h = 0.5 * self.dt;
         let dt = self.dt;
+        let k0 = self.first_active();
+        // Cruising grains: a = 0, so v stays V.
+        let vc = self.nlist.cruise.vel;
+        let (mut max_dx2, mut bad, mut outside) = self.cruise_move(k0, dt * (vc + h * V2::ZERO));
         let g = &mut self.grains;
-        let n = g.len();
         let bx = self.exit_box;
-        let mut max_dx2: Real = 0.0;
-        let mut bad = false;
-        for k in 0..n {
-            let v = g.vel[k] + h * g.acc[k];
+        let n = g.len();
+        let (pos, vel, acc) = (&mut g.pos[k0..n], &mut g.vel[k0..n], &g.acc[k0..n]);
+        for k in 0..pos.len() {
+            let v = vel[k] + h * acc[k];
             let dx = dt * v;
-            let p = g.pos[k] + dx;
-            g.vel[k] = v;
-            g.pos[k] = p;
+            let p = pos[k] + dx;
+            vel[k] = v;
+            pos[k] = p;
             let dx2 = dx.norm2();
             bad |= !(dx2 + v.norm2()).is_finite();
             max_dx2 = max_dx2.max(dx2);
             if let Some(b) = &bx {
-                if !b.contains(p) {
-                    self.pending_exit.push(k as u32);
-                }
+                outside |= !b.contains(p);
             }
         }
         if T::ON {
-            for k in 0..n {
-                let w = g.omega[k] + h * g.alpha[k];
-                g.omega[k] = w;
-                g.angle[k] += dt * w;
+            let (angle, omega, alpha) = (&mut g.angle[k0..n], &mut g.omega[k0..n], &g.alpha[k0..n]);
+            for k in 0..angle.len() {
+                let w = omega[k] + h * alpha[k];
+                omega[k] = w;
+                angle[k] += dt * w;
             }
         }
-        self.after_move(max_dx2, bad);
+        self.after_move(max_dx2, bad, outside);
     }
 
     fn verlet_kick<T: Tangential>(&mut self) {
         let h = 0.5 * self.dt;
+        let k0 = self.first_active();
         let g = &mut self.grains;
-        for k in 0..g.len() {
-            g.vel[k] += h * g.acc[k];
+        for (v, &a) in g.vel[k0..].iter_mut().zip(&g.acc[k0..]) {
+            *v += h * a;
         }
         if T::ON {
-            for k in 0..g.len() {
-                g.omega[k] += h * g.alpha[k];
+            for (w, &a) in g.omega[k0..].iter_mut().zip(&g.alpha[k0..]) {
+                *w += h * a;
             }
         }
     }

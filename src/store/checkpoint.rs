@@ -66,7 +66,7 @@ pub struct Header {
 }
 
 /// Current on-disk format version.
-pub const FORMAT_VERSION: u32 = 2;
+pub const FORMAT_VERSION: u32 = 3;
 
 /// The eight bytes every checkpoint file starts with.
 pub const MAGIC: [u8; 8] = *b"GJCKPT\0\x01";

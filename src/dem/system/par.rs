@@ -494,7 +494,7 @@ impl System {
         }
         self.monitor.contacts = contacts;
         if let After::Ab2 { .. } = after {
-            self.after_move(max_dx2, bad);
+            self.after_move(max_dx2, bad, false);
         }
     }
 
@@ -539,6 +539,6 @@ impl System {
             bad |= p.bad;
             self.pending_exit.extend_from_slice(&p.exits);
         }
-        self.after_move(max_dx2, bad);
+        self.after_move(max_dx2, bad, false);
     }
 }
