@@ -607,7 +607,7 @@ mod tests {
         for far in [1e7, 1e300, Real::MAX] {
             let mut grains = Grains::from_inits(&[g(0.0), g(0.99), g(far)], false);
             let mut nl = NeighborList::new(0.08);
-            nl.rebuild(&mut grains, &[], false, &mut PermuteScratch::default());
+            nl.rebuild(&mut grains, &[], false, &mut PermuteScratch::default(), false);
             assert_eq!(nl.pairs.len(), 1, "far = {far:e}");
             let [i, j] = nl.pairs[0];
             let (a, b) = (grains.pos[i as usize].x, grains.pos[j as usize].x);
