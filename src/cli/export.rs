@@ -26,9 +26,12 @@ struct LammpsArgs {
     /// Output directory (created); gets data.grains and in.granjet.
     #[arg(long)]
     out: PathBuf,
-    /// Also write a custom dump (id type x y vx vy) to dump.grains every N steps.
+    /// Also write a custom dump (id type x y vx vy radius mass, floats as %.17g) to dump.grains every N steps.
     #[arg(long, value_name = "N")]
     dump_every: Option<u64>,
+    /// Dump only from simulated time T (d/u0) on (dump_modify delay); needs --dump-every.
+    #[arg(long, value_name = "T", allow_negative_numbers = true)]
+    dump_from: Option<f64>,
     /// Delete the grains that left the exit box every N steps (fix evaporate).
     #[arg(long, value_name = "N", default_value_t = 100)]
     exit_every: u64,
@@ -47,6 +50,7 @@ pub fn run(a: ExportArgs) -> granjet::error::Result<()> {
                 &a.job,
                 lammps::Options {
                     dump_every: a.dump_every,
+                    dump_from: a.dump_from,
                     exit_every: a.exit_every,
                     history_always: a.history,
                 },

@@ -34,10 +34,16 @@ pub const SCRIPT_FILE: &str = "in.granjet";
 pub const DUMP_FILE: &str = "dump.grains";
 
 /// Choices of the export that are not in the job.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Options {
-    /// Write a custom dump (`id type x y vx vy`) every this many steps.
+    /// Write a custom dump (`id type x y vx vy radius mass`, floats as
+    /// `%.17g`, so a dumped state is the simulated one to the last bit)
+    /// every this many steps.
     pub dump_every: Option<u64>,
+    /// Dump only from this simulated time (d/u0) on: `dump_modify delay`
+    /// with the first step at or after it (e.g. the measurement window's
+    /// start). Without it the dump starts at step 0.
+    pub dump_from: Option<Real>,
     /// Delete the jet grains outside the exit box every this many steps
     /// (`fix evaporate`, which also forces a neighbour-list rebuild then).
     pub exit_every: u64,
@@ -51,6 +57,7 @@ impl Default for Options {
     fn default() -> Self {
         Options {
             dump_every: None,
+            dump_from: None,
             exit_every: 100,
             history_always: false,
         }
@@ -122,6 +129,18 @@ pub fn export(spec: &JobSpec, job_path: &Path, opts: Options) -> Result<Export> 
             "--dump-every 0: give a number of steps >= 1, or leave the option out for no dump"
                 .into(),
         ));
+    }
+    if let Some(t) = opts.dump_from {
+        if !t.is_finite() {
+            return Err(Error::Usage(format!(
+                "--dump-from {t}: give a finite time (d/u0)"
+            )));
+        }
+        if opts.dump_every.is_none() {
+            return Err(Error::Usage(
+                "--dump-from needs --dump-every N (the dump it delays)".into(),
+            ));
+        }
     }
     let scene = Scene::build(spec, job_path)?;
     let sys = &scene.system;
@@ -550,7 +569,7 @@ fn script(i: &ScriptInput) -> String {
         l!("#   (it moves away from the flow, touching nothing). Not recorded (no exit table).");
     }
     l!("# - outputs: no frames, checkpoints or telemetry; thermo every output.frame_interval;");
-    l!("#   a dump only with --dump-every.");
+    l!("#   a dump only with --dump-every (id type x y vx vy radius mass, floats as %.17g).");
     l!("");
     l!("units           lj");
     l!("dimension       2");
@@ -660,7 +679,17 @@ fn script(i: &ScriptInput) -> String {
     l!("thermo_modify   lost warn norm no");
     l!("thermo          {thermo}");
     if let Some(every) = i.opts.dump_every {
-        l!("dump            grains all custom {every} {DUMP_FILE} id type x y vx vy");
+        l!("dump            grains all custom {every} {DUMP_FILE} id type x y vx vy radius mass");
+        l!("dump_modify     grains format float %.17g sort id");
+        if let Some(t) = i.opts.dump_from {
+            // The first step at or after t (a step within 1e-9 of it counts).
+            let step = ((t - t0) / dt - 1e-9).ceil().max(0.0) as u64;
+            l!(
+                "# dumps from t = {t} on: steps >= {step} (t = {})",
+                t0 + step as Real * dt
+            );
+            l!("dump_modify     grains delay {step}");
+        }
     }
     l!("run             {steps}");
     s
