@@ -3,119 +3,10 @@
 
 mod common;
 
+use common::collision::{two_jump_bound, worst_errors};
 use common::{grain, grain_scene, state};
 use granjet::dem::material::tc_e_from_kn_eta;
 use granjet::math::V2;
-
-/// A head-on collision measured from interpolated `δ = 0` crossings.
-struct Collision {
-    duration: f64,
-    restitution: f64,
-}
-
-/// Two grains (diameters `da`, `db`; masses 1, `mb`) on the x axis approaching at relative speed 1; contact starts a
-/// fraction `phase` of a step after step 5. `kind_b` is `jet` or `wall`.
-fn collide(
-    da: f64,
-    db: f64,
-    mb: f64,
-    kind_b: &str,
-    dt_over_tc: f64,
-    phase: f64,
-    scheme: &str,
-) -> Collision {
-    let ma = 1.0;
-    let rs = 0.5 * (da + db);
-    // kn = 498, eta_n = 2.88: tc = 0.1 for two unit masses; dt from dt/tc.
-    let (tc0, _) = tc_e_from_kn_eta(498.0, 2.88, 0.5);
-    let dt = dt_over_tc * tc0;
-    let gap = (5.0 + phase) * dt;
-    // Grain a moves at +1/2, b at −1/2 (momentum zero for equal masses; otherwise fine too).
-    let list = format!(
-        "{}{}",
-        grain(0, -0.5 * (rs + gap), 0.0, 0.5, 0.0, da, ma, "jet"),
-        grain(1, 0.5 * (rs + gap), 0.0, -0.5, 0.0, db, mb, kind_b)
-    );
-    let job = format!(
-        "[material]\nkn = 498.0\neta_n = 2.88\n[integrator]\nscheme = \"{scheme}\"\ndt_over_tc = {dt_over_tc}\n[run]\nt_end = 1.0\n"
-    );
-    let (_case, mut scene) = grain_scene(&list, &job);
-    let sys = &mut scene.system;
-    assert!((sys.dt - dt).abs() < 1e-15);
-    let overlap = |sys: &mut granjet::dem::system::System| {
-        let (pa, _, _) = state(sys, 0);
-        let (pb, _, _) = state(sys, 1);
-        rs - (pb - pa).norm()
-    };
-    let mut prev = overlap(sys);
-    let (mut t_in, mut t_out) = (None, None);
-    let mut g_before = None;
-    for _ in 0..100_000 {
-        let (_, va, _) = state(sys, 0);
-        let (_, vb, _) = state(sys, 1);
-        let t = sys.time();
-        sys.run(1);
-        let d = overlap(sys);
-        if t_in.is_none() && prev <= 0.0 && d > 0.0 {
-            t_in = Some(t + dt * (-prev) / (d - prev));
-            g_before = Some((va - vb).x);
-        }
-        if t_in.is_some() && prev > 0.0 && d <= 0.0 {
-            t_out = Some(t + dt * prev / (prev - d));
-            break;
-        }
-        prev = d;
-    }
-    sys.run(2);
-    let (_, va, _) = state(sys, 0);
-    let (_, vb, _) = state(sys, 1);
-    Collision {
-        duration: t_out.expect("contact ended") - t_in.expect("contact started"),
-        restitution: -(va - vb).x / g_before.unwrap(),
-    }
-}
-
-/// Worst relative errors of e and tc over a scan of where the contact starts
-/// between two steps (16 phases). With `sweep_exit`, also over where it ends:
-/// the exit phase is the entry phase plus the fractional part of `tc/Δt`, so
-/// the scan repeats for 8 time steps with `tc/Δt` lowered by `j/8`
-/// (`Δt` at most 2.5 % larger than nominal at `h = 0.02`). Returns the worst
-/// `|Δe/e|`, the worst `|Δtc/tc|` and the worst `|Δe/e| / (ηn Δt/M)`.
-fn worst_errors(
-    da: f64,
-    db: f64,
-    mb: f64,
-    kind: &str,
-    h: f64,
-    sweep_exit: bool,
-) -> (f64, f64, f64) {
-    let m_red = mb / (1.0 + mb);
-    let (tc, e) = tc_e_from_kn_eta(498.0, 2.88, m_red);
-    let (tc2, _) = tc_e_from_kn_eta(498.0, 2.88, 0.5);
-    let (mut we, mut wt, mut wb) = (0.0f64, 0.0f64, 0.0f64);
-    for j in 0..if sweep_exit { 8 } else { 1 } {
-        // Δt_j/tc2 such that tc/Δt_j = tc/(h tc2) − j/8 (tc2: the material's tc, unit masses).
-        let steps = tc / (h * tc2) - j as f64 / 8.0;
-        let hj = tc / steps / tc2;
-        let bound = 2.88 * hj * tc2 / m_red;
-        for k in 0..16 {
-            let c = collide(da, db, mb, kind, hj, (k as f64 + 0.5) / 16.0, "ab2");
-            let err = (c.restitution - e).abs() / e;
-            we = we.max(err);
-            wb = wb.max(err / bound);
-            wt = wt.max((c.duration - tc).abs() / tc);
-        }
-    }
-    (we, wt, wb)
-}
-
-/// The worst `|Δe/e|` in units of `ηn Δt/M` when entry and exit phases are
-/// free: each dashpot jump (`ηn v` at entry, `ηn e v` at exit) is integrated
-/// by AB2 with an impulse error of up to `±Δt/2` times the jump, so
-/// `|Δe/e| ≤ (ηn Δt / 2M)(1/e + 1)` to first order.
-fn two_jump_bound(e: f64) -> f64 {
-    0.5 * (1.0 / e + 1.0)
-}
 
 #[test]
 fn binary_collisions_every_species_pair_ab2() {
@@ -126,14 +17,14 @@ fn binary_collisions_every_species_pair_ab2() {
         (1.0, 0.8, "large-small"),
         (0.8, 0.8, "small-small"),
     ] {
-        let (we, wt, wb) = worst_errors(da, db, 1.0, "jet", 0.02, false);
+        let (we, wt, wb) = worst_errors(da, db, 1.0, "jet", 0.02, false, "ab2");
         assert!(
             wb <= 1.0,
             "{label}: worst |Δe/e| = {we:.5} is {wb:.3} of ηnΔt/M"
         );
         assert!(wt <= 0.005, "{label}: worst |Δtc/tc| = {wt:.5}");
         // Exit phase free as well: the two-jump bound.
-        let (we, wt, wb) = worst_errors(da, db, 1.0, "jet", 0.02, true);
+        let (we, wt, wb) = worst_errors(da, db, 1.0, "jet", 0.02, true, "ab2");
         assert!(
             wb <= two_jump_bound(0.75),
             "{label}: worst |Δe/e| = {we:.5} is {wb:.3} of ηnΔt/M"
@@ -149,7 +40,7 @@ fn binary_collision_converges_first_and_second_order() {
     let steps = [0.04, 0.02, 0.01, 0.005];
     let errs: Vec<(f64, f64, f64)> = steps
         .iter()
-        .map(|&h| worst_errors(1.0, 1.0, 1.0, "jet", h, true))
+        .map(|&h| worst_errors(1.0, 1.0, 1.0, "jet", h, true, "ab2"))
         .collect();
     for (h, e) in steps.iter().zip(&errs) {
         eprintln!(
@@ -180,10 +71,10 @@ fn jet_grain_hits_a_free_wall_grain() {
         tc > 0.11,
         "the heavier partner lengthens the contact: tc = {tc}"
     );
-    let (we, wt, wb) = worst_errors(1.0, 1.0, 2.0, "wall", 0.02, false);
+    let (we, wt, wb) = worst_errors(1.0, 1.0, 2.0, "wall", 0.02, false, "ab2");
     assert!(wb <= 1.0, "worst |Δe/e| = {we} is {wb:.3} of ηnΔt/M");
     assert!(wt <= 0.005, "worst |Δtc/tc| = {wt}");
-    let (we, _, wb) = worst_errors(1.0, 1.0, 2.0, "wall", 0.02, true);
+    let (we, _, wb) = worst_errors(1.0, 1.0, 2.0, "wall", 0.02, true, "ab2");
     assert!(
         wb <= two_jump_bound(0.75),
         "worst |Δe/e| = {we} is {wb:.3} of ηnΔt/M"

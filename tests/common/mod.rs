@@ -66,4 +66,5 @@ pub fn assert_same_frames(a: &Path, b: &Path) {
     }
 }
 pub mod ab2;
+pub mod collision;
 pub mod scan;
