@@ -482,7 +482,7 @@ fn report(runs: &[Run], coll: &[(Scheme, f64, f64, f64)], t_end: f64, reference_
             .iter()
             .filter(|r| passes(r))
             .map(|r| r.run.ratio)
-            .last();
+            .next_back();
         (monotone, largest)
     };
     let seed_rows: Vec<&Row> = rows.iter().filter(|r| r.role == "seed").collect();
