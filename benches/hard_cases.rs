@@ -575,7 +575,13 @@ fn granjet_cli(args: &[&str]) {
     assert!(s.success(), "granjet {args:?} failed");
 }
 
+/// Further seeds of the softest μp = 1 run (tc = 0.1) of the burst campaign,
+/// beside its first seed: whether a burst shows in any of them.
+const BURST_EXTRA_SEEDS: [(&str, &[u64]); 1] = [("tc0p1", &[2, 3])];
+
 fn bursts() {
+    use granjet::campaign::file::Campaign;
+    use granjet::reduce::bursts::{count_bursts, BURST_MERGE, BURST_SIGMAS, BURST_SKIP};
     let start = Instant::now();
     granjet_cli(&["run", "campaigns/bursts.toml", "--jobs", "1", "--quiet"]);
     let wall = start.elapsed().as_secs_f64();
@@ -585,36 +591,115 @@ fn bursts() {
     let mut lines = csv.lines();
     let head: Vec<&str> = lines.next().unwrap().split(',').collect();
     let col = |n: &str| head.iter().position(|h| *h == n).unwrap();
-    let mut md = String::from(
-        "# Burst-like flows: μp = 1.0 at four stiffnesses, and the frictionless case\n\n\
+    let mut md = format!(
+        "# Burst-like flows: μp = 1.0 at four stiffnesses and the printed material, and the frictionless case\n\n\
          `campaigns/bursts.toml`: bi-disperse, φ̃0 = 0.9, 8000 grains, one seed, to t = 150, \
-         Δt = 0.02 tc, e = 0.75. `Tg(t)` of the (a)-layer bin −Δy < y ≤ 0, sampled every \
-         0.5 d/u0 from the impact. A burst (`src/reduce/bursts.rs`) is a run of samples at \
-         t ≥ 20 whose Tg exceeds 3 × the running median of Tg over ±10 d/u0, runs less than \
-         1 d/u0 apart counted as one. Figure: `results/bursts/figures/fig10_tg_series.png`.\n\n",
+         Δt = 0.02 tc; e = 0.75, but for the source's printed μp = 1 material (kn = 796, ηn = 10.15: \
+         tc = 0.0814, e = 0.44). `Tg(t)` of the (a)-layer bin −Δy < y ≤ 0 (30–40 grains), sampled \
+         every 0.5 d/u0 from the impact. A burst (`src/reduce/bursts.rs`) is a run of samples at \
+         t ≥ {BURST_SKIP} whose ln Tg exceeds its running median over ±10 d/u0 by more than \
+         {BURST_SIGMAS} σ, σ = 1.4826 × the median absolute deviation of that residual over the run \
+         (the standard deviation of Gaussian noise, robust to rare bursts); runs less than \
+         {BURST_MERGE} d/u0 apart count as one. Gaussian noise crosses {BURST_SIGMAS} σ once in \
+         3·10⁴ independent samples; the residual decorrelates within about 1 d/u0. `max excess`: \
+         the largest residual of the run, in σ. `3× in σ`: where the former rule's threshold \
+         (3 × the running median) sits in this run's noise, ln 3/σ. \
+         Figure: `results/bursts/figures/fig10_tg_series.png` (the {BURST_SIGMAS} σ threshold dashed).\n\n",
     );
     let _ = writeln!(md, "{}\n", machine_note());
     md.push_str(
-        "| μp | tc | samples counted | median Tg (u0²) | bursts |\n|---|---|---|---|---|\n",
+        "| μp | material | tc | seed | samples | median Tg (u0²) | σ of ln Tg | 3× in σ | max excess (σ) | bursts |\n|---|---|---|---|---|---|---|---|---|---|\n",
     );
-    for l in lines {
-        let f: Vec<&str> = l.split(',').collect();
+    let row = |md: &mut String,
+               mu: &str,
+               mat: &str,
+               tc: &str,
+               seed: &str,
+               b: &granjet::reduce::bursts::BurstCount,
+               n: usize| {
         let _ = writeln!(
             md,
-            "| {} | {} | {} | {} | {} |",
-            f[col("mu_p")],
-            f[col("tc")],
-            f[col("samples")],
-            f[col("tg_median")]
-                .parse::<f64>()
-                .map(|v| format!("{v:.3e}"))
-                .unwrap_or_default(),
-            f[col("bursts")]
+            "| {mu} | {mat} | {tc} | {seed} | {} | {:.3e} | {:.2} | {:.1} | {:.2} | {n} |",
+            b.samples,
+            b.median,
+            b.sigma,
+            3f64.ln() / b.sigma,
+            b.max_excess,
         );
+    };
+    for l in lines {
+        let f: Vec<&str> = l.split(',').collect();
+        let num = |n: &str| f[col(n)].parse::<f64>().unwrap();
+        let b = granjet::reduce::bursts::BurstCount {
+            samples: f[col("samples")].parse().unwrap(),
+            span: (num("t_from"), num("t_to")),
+            median: num("tg_median"),
+            sigma: num("sigma_ln"),
+            max_excess: num("max_excess"),
+            bursts: Vec::new(),
+        };
+        let n: usize = f[col("bursts")].parse().unwrap();
+        let tc: f64 = num("tc");
+        row(
+            &mut md,
+            f[col("mu_p")],
+            f[col("material")],
+            &format!("{tc}"),
+            f[col("seed")],
+            &b,
+            n,
+        );
+    }
+    // Further seeds, as plain jobs (not part of the campaign's reduce).
+    let campaign = Campaign::load(Path::new("campaigns/bursts.toml")).unwrap();
+    let root = work("bursts-seeds");
+    let mut extra = String::new();
+    let mut extra_wall = 0.0;
+    for (mat, seeds) in BURST_EXTRA_SEEDS {
+        let base = campaign
+            .jobs
+            .iter()
+            .find(|j| j.mu_p == 1.0 && j.material == mat && j.seed == 1)
+            .unwrap();
+        for &seed in seeds {
+            let mut spec = base.spec.clone();
+            spec.seed = seed;
+            spec.name = Some(format!("bursts-mu1-{mat}-seed{seed}"));
+            let dir = root.join(format!("{mat}-seed{seed}"));
+            std::fs::create_dir_all(&dir).unwrap();
+            let r = run_spec(&dir, &spec);
+            assert!(r.completed, "{}: {}", dir.display(), r.message);
+            extra_wall += r.wall;
+            let t =
+                granjet::store::h5md::read_table(&r.dir.join("frames.h5"), "tg_center").unwrap();
+            let (ct, cg) = (
+                t.columns.iter().position(|c| c == "t").unwrap(),
+                t.columns.iter().position(|c| c == "tg").unwrap(),
+            );
+            let series: Vec<(f64, f64)> = t.rows.iter().map(|r| (r[ct], r[cg])).collect();
+            let b = count_bursts(&series);
+            let tc = r.spec.material.resolve().unwrap().tc_e().0;
+            let n = b.bursts.len();
+            row(
+                &mut extra,
+                "1",
+                mat,
+                &format!("{tc:.4}"),
+                &seed.to_string(),
+                &b,
+                n,
+            );
+        }
     }
     let _ = writeln!(
         md,
-        "\n`granjet run` took {wall:.0} s here (0 s when the jobs were already done).\n\nRerun: `nice -n 10 cargo bench --bench hard_cases -- bursts` (runs what is not done, then `granjet reduce` and `granjet figures`)."
+        "\nFurther seeds of the μp = 1 run at tc = 0.1, the same scene and rule \
+         (`BURST_EXTRA_SEEDS`; work files under `target/hard-cases/bursts-seeds/`, not reduced):\n\n\
+         | μp | material | tc | seed | samples | median Tg (u0²) | σ of ln Tg | 3× in σ | max excess (σ) | bursts |\n|---|---|---|---|---|---|---|---|---|---|\n{extra}"
+    );
+    let _ = writeln!(
+        md,
+        "`granjet run` took {wall:.0} s here (0 s when the jobs were already done), the further seeds {extra_wall:.0} s.\n\nRerun: `nice -n 10 cargo bench --bench hard_cases -- bursts` (runs what is not done, then `granjet reduce` and `granjet figures`, then the further seeds)."
     );
     write("results/bench/bursts.md", &md);
 }

@@ -2458,6 +2458,15 @@ fn fig10_with_bursts(
             true,
             Series::new("", line(color(i), false), tg[k].clone()),
         );
+        p.push(
+            format!("{} σ threshold", crate::reduce::bursts::BURST_SIGMAS),
+            true,
+            Series::new(
+                "",
+                line(BLACK, true),
+                crate::reduce::bursts::burst_threshold(&tg[k]),
+            ),
+        );
         if let Some(n) = count {
             let peaks = bursts.peaks.get(k).cloned().unwrap_or_default();
             p.push(
@@ -2480,9 +2489,9 @@ fn fig10_with_bursts(
     c.outs.push(series_figure(
         "fig10_tg_series".into(),
         format!(
-            "Tg(t) near the centre, layer (a), largest {PHI0}, first seed; bursts: Tg above {} × its running median (±{} d/u0), from t = {}",
-            crate::reduce::bursts::BURST_FACTOR,
+            "Tg(t) near the centre, layer (a), largest {PHI0}, first seed; bursts: ln Tg above its running median (±{} d/u0) by {} σ (MAD), from t = {}",
             0.5 * crate::reduce::bursts::BURST_WINDOW,
+            crate::reduce::bursts::BURST_SIGMAS,
             crate::reduce::bursts::BURST_SKIP
         ),
         size,

@@ -567,17 +567,19 @@ fn bursts_csv(
 ) -> Result<(String, String, String)> {
     let mut md = format!(
         "## Bursts of Tg(t) in the (a)-layer bin −Δy < y ≤ 0\n\n\
-         A burst is a run of samples at t ≥ {} d/u0 whose Tg exceeds {} × the running median \
-         of Tg over ±{} d/u0, runs less than {} d/u0 apart counted as one \
-         (`bursts.csv`, each burst in `burst_peaks.csv`).\n\n\
-         | dispersity | μp | material | tc | φ̃0 | seed | samples | median Tg | bursts |\n|---|---|---|---|---|---|---|---|---|\n",
+         A burst is a run of samples at t ≥ {} d/u0 whose ln Tg exceeds its running median \
+         over ±{} d/u0 by more than {} σ, σ being 1.4826 × the median absolute deviation of \
+         that residual over the run; runs less than {} d/u0 apart count as one \
+         (`bursts.csv`, each burst in `burst_peaks.csv`). `max excess` is the largest \
+         residual of the run in units of σ.\n\n\
+         | dispersity | μp | material | tc | φ̃0 | seed | samples | median Tg | σ | max excess | bursts |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
         bursts::BURST_SKIP,
-        bursts::BURST_FACTOR,
         0.5 * bursts::BURST_WINDOW,
+        bursts::BURST_SIGMAS,
         bursts::BURST_MERGE
     );
     let mut counts = String::from(
-        "dispersity,mu_p,material,tc,phi0,seed,interval,t_from,t_to,samples,tg_median,bursts\n",
+        "dispersity,mu_p,material,tc,phi0,seed,interval,t_from,t_to,samples,tg_median,sigma_ln,max_excess,bursts\n",
     );
     let mut peaks = String::from(
         "dispersity,mu_p,material,tc,phi0,seed,t_start,t_end,t_peak,tg_peak,baseline\n",
@@ -598,17 +600,19 @@ fn bursts_csv(
             );
             let _ = writeln!(
                 counts,
-                "{key},{},{},{},{},{},{}",
+                "{key},{},{},{},{},{},{},{},{}",
                 num(j.interval),
                 num(b.span.0),
                 num(b.span.1),
                 b.samples,
                 num(b.median),
+                num(b.sigma),
+                num(b.max_excess),
                 b.bursts.len()
             );
             let _ = writeln!(
                 md,
-                "| {} | {} | {} | {} | {} | {} | {} | {:.3e} | {} |",
+                "| {} | {} | {} | {} | {} | {} | {} | {:.3e} | {:.2} | {:.2} | {} |",
                 dispersity_name(cell.dispersity),
                 cell.mu_p,
                 cell.material,
@@ -617,6 +621,8 @@ fn bursts_csv(
                 j.seed,
                 b.samples,
                 b.median,
+                b.sigma,
+                b.max_excess,
                 b.bursts.len()
             );
             for p in &b.bursts {
