@@ -233,7 +233,7 @@ mod tests {
         let (s, base) = residuals(series);
         s.iter()
             .zip(&base)
-            .filter(|(p, b)| p.1 - *b > (3.0 as Real).ln())
+            .filter(|(p, b)| p.1 - *b > Real::ln(3.0))
             .count()
     }
 
@@ -256,7 +256,7 @@ mod tests {
     fn a_drifting_level_is_not_a_burst_and_units_do_not_matter() {
         // The level falls tenfold over the run, as Tg does where the flow
         // at the centre slows down.
-        let decay = |t: Real| 1e-3 * (-t * (10.0 as Real).ln() / 300.0).exp();
+        let decay = |t: Real| 1e-3 * (-t * Real::ln(10.0) / 300.0).exp();
         let c = count_bursts(&series(decay, 0.4, &[]));
         assert!(c.bursts.is_empty(), "{c:?}");
         let spiky = series(flat, 0.3, &[(60.0, 20.0), (200.0, 20.0)]);
@@ -291,8 +291,9 @@ mod tests {
 
     #[test]
     fn a_spike_within_the_noise_is_not_a_burst() {
-        // Three noise scales up (a factor e^0.9 ≈ 2.5 at σ = 0.3).
-        let f = (3.0 * 0.3 as Real).exp();
+        // Two noise scales up (a factor e^0.6 ≈ 1.8 at σ = 0.3): on top of
+        // the noise there it stays below BURST_SIGMAS σ.
+        let f = Real::exp(2.0 * 0.3);
         let c = count_bursts(&series(flat, 0.3, &[(100.0, f)]));
         assert!(c.bursts.is_empty(), "{c:?}");
     }
