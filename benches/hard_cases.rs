@@ -610,13 +610,15 @@ fn bursts() {
     md.push_str(
         "| μp | material | tc | seed | samples | median Tg (u0²) | σ of ln Tg | 3× in σ | max excess (σ) | bursts |\n|---|---|---|---|---|---|---|---|---|---|\n",
     );
-    let row = |md: &mut String,
-               mu: &str,
-               mat: &str,
-               tc: &str,
-               seed: &str,
-               b: &granjet::reduce::bursts::BurstCount,
-               n: usize| {
+    // Over every run of the table: bursts in all, the largest excess.
+    let mut summary = (0usize, 0usize, f64::NEG_INFINITY);
+    let mut row = |md: &mut String,
+                   mu: &str,
+                   mat: &str,
+                   tc: &str,
+                   seed: &str,
+                   b: &granjet::reduce::bursts::BurstCount,
+                   n: usize| {
         let _ = writeln!(
             md,
             "| {mu} | {mat} | {tc} | {seed} | {} | {:.3e} | {:.2} | {:.1} | {:.2} | {n} |",
@@ -626,6 +628,9 @@ fn bursts() {
             3f64.ln() / b.sigma,
             b.max_excess,
         );
+        summary.0 += 1;
+        summary.1 += n;
+        summary.2 = summary.2.max(b.max_excess);
     };
     for l in lines {
         let f: Vec<&str> = l.split(',').collect();
@@ -696,6 +701,11 @@ fn bursts() {
         "\nFurther seeds of the μp = 1 run at tc = 0.1, the same scene and rule \
          (`BURST_EXTRA_SEEDS`; work files under `target/hard-cases/bursts-seeds/`, not reduced):\n\n\
          | μp | material | tc | seed | samples | median Tg (u0²) | σ of ln Tg | 3× in σ | max excess (σ) | bursts |\n|---|---|---|---|---|---|---|---|---|---|\n{extra}"
+    );
+    let _ = writeln!(
+        md,
+        "Bursts in all {} runs: {}; the largest excursion of any run is {:.2} σ.\n",
+        summary.0, summary.1, summary.2
     );
     let _ = writeln!(
         md,
