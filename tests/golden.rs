@@ -8,10 +8,19 @@ use granjet::scene::job::JobSpec;
 use sha2::{Digest, Sha256};
 
 /// `(PHYSICS_VERSION, digest)` of every version so far.
-const GOLDEN: &[(u32, &str)] = &[(
-    1,
-    "7d772492e2b5a79eb110d841da2bbf70d66de926722d2217867b6fe8f7a93309",
-)];
+const GOLDEN: &[(u32, &str)] = &[
+    (
+        1,
+        "7d772492e2b5a79eb110d841da2bbf70d66de926722d2217867b6fe8f7a93309",
+    ),
+    // 2: the cruising block changes the array order, hence the order of the
+    // force sums, in larger scenes (the reference job ends with 3612 grains
+    // left instead of 3660); in this small one every sum kept its order.
+    (
+        2,
+        "7d772492e2b5a79eb110d841da2bbf70d66de926722d2217867b6fe8f7a93309",
+    ),
+];
 
 #[test]
 fn numerics_match_the_recorded_digest() {

@@ -66,7 +66,12 @@ fn cruising_shortcut_equals_doing_all_the_work() {
     // grains for pairs, their force evaluation and the general update —
     // must give the same bits, frictionless and frictional, with both
     // integrators, while the block is handed over to the pile grain by grain.
-    for (scheme, mu_p) in [("ab2", 0.0), ("velocity-verlet", 0.0), ("ab2", 0.4), ("velocity-verlet", 0.4)] {
+    for (scheme, mu_p) in [
+        ("ab2", 0.0),
+        ("velocity-verlet", 0.0),
+        ("ab2", 0.4),
+        ("velocity-verlet", 0.4),
+    ] {
         let mut fast = jet_with(scheme, mu_p).system;
         let mut full = fast.clone();
         let mut handed_over = 0;
@@ -82,14 +87,24 @@ fn cruising_shortcut_equals_doing_all_the_work() {
             }
             last = Some(len);
             let what = format!("{scheme}, mu_p = {mu_p}, step {}", fast.step);
-            assert_eq!(fast.nlist.cruising(), full.nlist.cruising(), "{what}: block");
+            assert_eq!(
+                fast.nlist.cruising(),
+                full.nlist.cruising(),
+                "{what}: block"
+            );
             assert_eq!(fast.grains.id, full.grains.id, "{what}: order");
             assert!(fast.grains == full.grains, "{what}: grains differ");
             assert!(fast.nlist.pairs == full.nlist.pairs, "{what}: pairs differ");
             assert_eq!(fast.monitor, full.monitor, "{what}: monitor");
         }
         assert!(fast.monitor.contacts > 30, "the jet must be on the target");
-        assert!(handed_over > 100, "{scheme}: only {handed_over} grains left the block");
-        assert!(fast.nlist.cruising() > 0, "{scheme}: the block emptied too soon");
+        assert!(
+            handed_over > 100,
+            "{scheme}: only {handed_over} grains left the block"
+        );
+        assert!(
+            fast.nlist.cruising() > 0,
+            "{scheme}: the block emptied too soon"
+        );
     }
 }

@@ -340,12 +340,14 @@ impl NeighborList {
                 }
             }
         } else {
-            s.keep.extend((0..nb0).filter(|&k| !s.gone[k]).map(|k| k as u32));
+            s.keep
+                .extend((0..nb0).filter(|&k| !s.gone[k]).map(|k| k as u32));
         }
         let nb1 = s.keep.len();
         // The block stays in place when its survivors are its first entries.
         let prefix = s.keep.last().is_none_or(|&k| k as usize + 1 == nb1);
-        s.active.extend((nb0..n).filter(|&k| !s.gone[k]).map(|k| k as u32));
+        s.active
+            .extend((nb0..n).filter(|&k| !s.gone[k]).map(|k| k as u32));
 
         // 4. Stable counting sort of the active grains by cell.
         let grid = Grid::new(&bounds, h);
@@ -513,7 +515,7 @@ impl NeighborList {
     /// Form the cruising block from the grains `candidate` accepts that have
     /// no listed pair (call right after a build, with no block yet): the
     /// largest group of them sharing one velocity, bit for bit, if it has at
-    /// least [`MIN_CRUISE`] grains. They move to the front of the arrays,
+    /// least `MIN_CRUISE` (64) grains. They move to the front of the arrays,
     /// ordered along that velocity; the pairs are renumbered. Returns true
     /// when a block was formed (the caller then rebuilds, which hands the
     /// grains near active ones back).
@@ -541,11 +543,16 @@ impl NeighborList {
             return false;
         }
         // The most common velocity (the smallest bit pattern among equals).
-        let mut vels: Vec<(u64, u64)> = cand.iter().map(|&k| bits(grains.vel[k as usize])).collect();
+        let mut vels: Vec<(u64, u64)> =
+            cand.iter().map(|&k| bits(grains.vel[k as usize])).collect();
         vels.sort_unstable();
         let (mut best, mut best_len, mut run) = (vels[0], 0usize, 0usize);
         for w in 0..vels.len() {
-            run = if w > 0 && vels[w] == vels[w - 1] { run + 1 } else { 1 };
+            run = if w > 0 && vels[w] == vels[w - 1] {
+                run + 1
+            } else {
+                1
+            };
             if run > best_len {
                 (best, best_len) = (vels[w], run);
             }
@@ -607,7 +614,13 @@ mod tests {
         for far in [1e7, 1e300, Real::MAX] {
             let mut grains = Grains::from_inits(&[g(0.0), g(0.99), g(far)], false);
             let mut nl = NeighborList::new(0.08);
-            nl.rebuild(&mut grains, &[], false, &mut PermuteScratch::default(), false);
+            nl.rebuild(
+                &mut grains,
+                &[],
+                false,
+                &mut PermuteScratch::default(),
+                false,
+            );
             assert_eq!(nl.pairs.len(), 1, "far = {far:e}");
             let [i, j] = nl.pairs[0];
             let (a, b) = (grains.pos[i as usize].x, grains.pos[j as usize].x);

@@ -591,8 +591,11 @@ impl System {
         }
         if let (true, Some(b)) = (outside, &self.exit_box) {
             let pos = &self.grains.pos;
-            self.pending_exit
-                .extend((0..pos.len()).filter(|&k| !b.contains(pos[k])).map(|k| k as u32));
+            self.pending_exit.extend(
+                (0..pos.len())
+                    .filter(|&k| !b.contains(pos[k]))
+                    .map(|k| k as u32),
+            );
         }
     }
 
@@ -605,13 +608,17 @@ impl System {
         let mut outside = false;
         let bx = self.exit_box;
         for p in &mut self.grains.pos[..k0] {
-            *p = *p + dx;
+            *p += dx;
             if let Some(b) = &bx {
                 outside |= !b.contains(*p);
             }
         }
         let dx2 = dx.norm2();
-        (dx2, !(dx2 + self.nlist.cruise.vel.norm2()).is_finite(), outside)
+        (
+            dx2,
+            !(dx2 + self.nlist.cruise.vel.norm2()).is_finite(),
+            outside,
+        )
     }
 
     fn ab2_update<T: Tangential>(&mut self) {
