@@ -6,18 +6,19 @@ mod common;
 use granjet::scene::build::Scene;
 use granjet::scene::job::JobSpec;
 
-fn small_jet(scheme: &str) -> Scene {
+/// The scene of a job file with the given text.
+fn scene(toml: &str) -> Scene {
     let dir = tempfile::tempdir().unwrap();
     let job = dir.path().join("j.toml");
-    std::fs::write(
-        &job,
-        format!(
-            "[scene.jet]\nphi0 = 0.8\ngrains = 400\nr_jet = 5.0\n[material]\ntc = 0.1\ne = 0.75\n[integrator]\nscheme = \"{scheme}\"\n"
-        ),
-    )
-    .unwrap();
+    std::fs::write(&job, toml).unwrap();
     let spec = JobSpec::load(&job).unwrap();
     Scene::build(&spec, &job).unwrap()
+}
+
+fn small_jet(scheme: &str) -> Scene {
+    scene(&format!(
+        "[scene.jet]\nphi0 = 0.8\ngrains = 400\nr_jet = 5.0\n[material]\ntc = 0.1\ne = 0.75\n[integrator]\nscheme = \"{scheme}\"\n"
+    ))
 }
 
 #[test]
@@ -45,17 +46,9 @@ fn frictionless_shortcut_equals_the_full_law_at_zero_friction() {
 }
 
 fn jet_with(scheme: &str, mu_p: f64) -> Scene {
-    let dir = tempfile::tempdir().unwrap();
-    let job = dir.path().join("j.toml");
-    std::fs::write(
-        &job,
-        format!(
-            "seed = 3\n[scene.jet]\nphi0 = 0.9\ngrains = 600\nr_jet = 5.0\n[material]\ntc = 0.1\ne = 0.75\nmu_p = {mu_p}\n[integrator]\nscheme = \"{scheme}\"\n"
-        ),
-    )
-    .unwrap();
-    let spec = JobSpec::load(&job).unwrap();
-    Scene::build(&spec, &job).unwrap()
+    scene(&format!(
+        "seed = 3\n[scene.jet]\nphi0 = 0.9\ngrains = 600\nr_jet = 5.0\n[material]\ntc = 0.1\ne = 0.75\nmu_p = {mu_p}\n[integrator]\nscheme = \"{scheme}\"\n"
+    ))
 }
 
 #[test]
