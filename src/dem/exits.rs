@@ -21,6 +21,19 @@ impl ExitBox {
     pub fn contains(&self, p: V2) -> bool {
         p.x >= self.x_min && p.x <= self.x_max && p.y.abs() <= self.y_abs_max
     }
+
+    /// The box that holds every finite point.
+    pub const EVERYWHERE: ExitBox = ExitBox {
+        x_min: Real::NEG_INFINITY,
+        x_max: Real::INFINITY,
+        y_abs_max: Real::INFINITY,
+    };
+
+    /// [`ExitBox::contains`] without short-circuits, for branch-free loops.
+    #[inline(always)]
+    pub fn holds(&self, p: V2) -> bool {
+        (p.x >= self.x_min) & (p.x <= self.x_max) & (p.y.abs() <= self.y_abs_max)
+    }
 }
 
 /// The record of one deleted grain.

@@ -176,6 +176,31 @@ impl PartialEq for Work {
     }
 }
 
+/// What a position update reports, accumulated without branches so that
+/// the update loops stay straight-line code.
+#[derive(Clone, Copy, Debug, Default)]
+struct Moved {
+    /// Largest squared displacement (non-finite ones are left to `bad`).
+    max_dx2: Real,
+    /// Some displacement or speed is not finite.
+    bad: bool,
+    /// Some grain may be outside the exit box.
+    outside: bool,
+}
+
+impl Moved {
+    /// Account for one grain's squared displacement and squared speed.
+    #[inline(always)]
+    fn add(&mut self, dx2: Real, v2: Real) {
+        self.max_dx2 = if dx2 > self.max_dx2 {
+            dx2
+        } else {
+            self.max_dx2
+        };
+        self.bad |= !(dx2 + v2 < Real::INFINITY);
+    }
+}
+
 impl System {
     /// A fresh system at step 0.
     pub fn new(init: SystemInit) -> Self {
@@ -583,13 +608,13 @@ impl System {
     }
 
     /// Track the displacement bound, exits and non-finite values after a
-    /// position update (`outside`: some grain may have left the exit box).
-    fn after_move(&mut self, max_dx2: Real, bad: bool, outside: bool) {
-        self.nlist.drift += max_dx2.sqrt();
-        if bad && self.monitor.non_finite_step.is_none() {
+    /// position update.
+    fn after_move(&mut self, m: Moved) {
+        self.nlist.drift += m.max_dx2.sqrt();
+        if m.bad && self.monitor.non_finite_step.is_none() {
             self.monitor.non_finite_step = Some(self.step);
         }
-        if let (true, Some(b)) = (outside, &self.exit_box) {
+        if let (true, Some(b)) = (m.outside, &self.exit_box) {
             let pos = &self.grains.pos;
             self.pending_exit.extend(
                 (0..pos.len())
@@ -600,25 +625,19 @@ impl System {
     }
 
     /// Move the cruising grains `0..k0` by the one displacement `dx` they all
-    /// take; returns (`|dx|²`, non-finite, some may have left).
-    fn cruise_move(&mut self, k0: usize, dx: V2) -> (Real, bool, bool) {
+    /// take.
+    fn cruise_move(&mut self, k0: usize, dx: V2) -> Moved {
+        let mut m = Moved::default();
         if k0 == 0 {
-            return (0.0, false, false);
+            return m;
         }
-        let mut outside = false;
-        let bx = self.exit_box;
+        let keep = self.exit_box.unwrap_or(ExitBox::EVERYWHERE);
         for p in &mut self.grains.pos[..k0] {
             *p += dx;
-            if let Some(b) = &bx {
-                outside |= !b.contains(*p);
-            }
+            m.outside |= !keep.holds(*p);
         }
-        let dx2 = dx.norm2();
-        (
-            dx2,
-            !(dx2 + self.nlist.cruise.vel.norm2()).is_finite(),
-            outside,
-        )
+        m.add(dx.norm2(), self.nlist.cruise.vel.norm2());
+        m
     }
 
     fn ab2_update<T: Tangential>(&mut self) {
@@ -626,44 +645,37 @@ impl System {
         let k0 = self.first_active();
         // Cruising grains: v = v(n−1) = V and a = a(n−1) = 0, so v stays V.
         let vc = self.nlist.cruise.vel;
-        let (mut max_dx2, mut bad, mut outside) = self.cruise_move(k0, h * (3.0 * vc - vc));
+        let mut m = self.cruise_move(k0, h * (3.0 * vc - vc));
         let g = &mut self.grains;
-        let bx = self.exit_box;
+        let keep = self.exit_box.unwrap_or(ExitBox::EVERYWHERE);
         let n = g.len();
         let (pos, vel, acc) = (&mut g.pos[k0..n], &mut g.vel[k0..n], &g.acc[k0..n]);
         let (pv, pa) = (&mut g.prev_vel[k0..n], &mut g.prev_acc[k0..n]);
-        for k in 0..pos.len() {
-            let v = vel[k];
-            let a = acc[k];
-            let dx = h * (3.0 * v - pv[k]);
-            let p = pos[k] + dx;
-            let nv = v + h * (3.0 * a - pa[k]);
-            pos[k] = p;
-            vel[k] = nv;
-            pv[k] = v;
-            pa[k] = a;
-            let dx2 = dx.norm2();
-            bad |= !(dx2 + nv.norm2()).is_finite();
-            max_dx2 = max_dx2.max(dx2);
-            if let Some(b) = &bx {
-                outside |= !b.contains(p);
-            }
+        for ((((p, v), &a), pv), pa) in pos.iter_mut().zip(vel).zip(acc).zip(pv).zip(pa) {
+            let v0 = *v;
+            let dx = h * (3.0 * v0 - *pv);
+            *p += dx;
+            *v = v0 + h * (3.0 * a - *pa);
+            *pv = v0;
+            *pa = a;
+            m.add(dx.norm2(), v.norm2());
+            m.outside |= !keep.holds(*p);
         }
         if T::ON {
             let (angle, omega, alpha) = (&mut g.angle[k0..n], &mut g.omega[k0..n], &g.alpha[k0..n]);
             let (pw, pal) = (&mut g.prev_omega[k0..n], &mut g.prev_alpha[k0..n]);
-            for k in 0..angle.len() {
-                let w = omega[k];
-                let al = alpha[k];
-                angle[k] += h * (3.0 * w - pw[k]);
-                let nw = w + h * (3.0 * al - pal[k]);
-                omega[k] = nw;
-                pw[k] = w;
-                pal[k] = al;
-                bad |= !nw.is_finite();
+            for ((((th, w), &al), pw), pal) in
+                angle.iter_mut().zip(omega).zip(alpha).zip(pw).zip(pal)
+            {
+                let w0 = *w;
+                *th += h * (3.0 * w0 - *pw);
+                *w = w0 + h * (3.0 * al - *pal);
+                *pw = w0;
+                *pal = al;
+                m.bad |= !(w.abs() < Real::INFINITY);
             }
         }
-        self.after_move(max_dx2, bad, outside);
+        self.after_move(m);
     }
 
     fn verlet_kick_drift<T: Tangential>(&mut self) {
@@ -672,33 +684,26 @@ impl System {
         let k0 = self.first_active();
         // Cruising grains: a = 0, so v stays V.
         let vc = self.nlist.cruise.vel;
-        let (mut max_dx2, mut bad, mut outside) = self.cruise_move(k0, dt * (vc + h * V2::ZERO));
+        let mut m = self.cruise_move(k0, dt * (vc + h * V2::ZERO));
         let g = &mut self.grains;
-        let bx = self.exit_box;
+        let keep = self.exit_box.unwrap_or(ExitBox::EVERYWHERE);
         let n = g.len();
         let (pos, vel, acc) = (&mut g.pos[k0..n], &mut g.vel[k0..n], &g.acc[k0..n]);
-        for k in 0..pos.len() {
-            let v = vel[k] + h * acc[k];
-            let dx = dt * v;
-            let p = pos[k] + dx;
-            vel[k] = v;
-            pos[k] = p;
-            let dx2 = dx.norm2();
-            bad |= !(dx2 + v.norm2()).is_finite();
-            max_dx2 = max_dx2.max(dx2);
-            if let Some(b) = &bx {
-                outside |= !b.contains(p);
-            }
+        for ((p, v), &a) in pos.iter_mut().zip(vel).zip(acc) {
+            *v += h * a;
+            let dx = dt * *v;
+            *p += dx;
+            m.add(dx.norm2(), v.norm2());
+            m.outside |= !keep.holds(*p);
         }
         if T::ON {
             let (angle, omega, alpha) = (&mut g.angle[k0..n], &mut g.omega[k0..n], &g.alpha[k0..n]);
-            for k in 0..angle.len() {
-                let w = omega[k] + h * alpha[k];
-                omega[k] = w;
-                angle[k] += dt * w;
+            for ((th, w), &al) in angle.iter_mut().zip(omega).zip(alpha) {
+                *w += h * al;
+                *th += dt * *w;
             }
         }
-        self.after_move(max_dx2, bad, outside);
+        self.after_move(m);
     }
 
     fn verlet_kick<T: Tangential>(&mut self) {

@@ -494,7 +494,11 @@ impl System {
         }
         self.monitor.contacts = contacts;
         if let After::Ab2 { .. } = after {
-            self.after_move(max_dx2, bad, false);
+            self.after_move(super::Moved {
+                max_dx2,
+                bad,
+                outside: false,
+            });
         }
     }
 
@@ -539,6 +543,10 @@ impl System {
             bad |= p.bad;
             self.pending_exit.extend_from_slice(&p.exits);
         }
-        self.after_move(max_dx2, bad, false);
+        self.after_move(super::Moved {
+            max_dx2,
+            bad,
+            outside: false,
+        });
     }
 }
