@@ -199,6 +199,42 @@ impl Moved {
         };
         self.bad |= !(dx2 + v2 < Real::INFINITY);
     }
+
+    /// Take in another record.
+    #[inline(always)]
+    fn merge(&mut self, o: Moved) {
+        self.max_dx2 = if o.max_dx2 > self.max_dx2 {
+            o.max_dx2
+        } else {
+            self.max_dx2
+        };
+        self.bad |= o.bad;
+        self.outside |= o.outside;
+    }
+
+    /// Run `f(k, record)` for `k` in `0..n`, over four interleaved records
+    /// merged at the end, so that the running maximum is no chain of
+    /// dependent steps. The maximum of the same numbers in any order is the
+    /// same number, so the result does not depend on the interleaving.
+    #[inline(always)]
+    fn over(n: usize, mut f: impl FnMut(usize, &mut Moved)) -> Moved {
+        let mut lanes = [Moved::default(); 4];
+        let mut k = 0;
+        while k + 4 <= n {
+            for (l, m) in lanes.iter_mut().enumerate() {
+                f(k + l, m);
+            }
+            k += 4;
+        }
+        for k in k..n {
+            f(k, &mut lanes[0]);
+        }
+        let [mut a, b, c, d] = lanes;
+        a.merge(b);
+        a.merge(c);
+        a.merge(d);
+        a
+    }
 }
 
 impl System {
@@ -651,16 +687,19 @@ impl System {
         let n = g.len();
         let (pos, vel, acc) = (&mut g.pos[k0..n], &mut g.vel[k0..n], &g.acc[k0..n]);
         let (pv, pa) = (&mut g.prev_vel[k0..n], &mut g.prev_acc[k0..n]);
-        for ((((p, v), &a), pv), pa) in pos.iter_mut().zip(vel).zip(acc).zip(pv).zip(pa) {
-            let v0 = *v;
-            let dx = h * (3.0 * v0 - *pv);
-            *p += dx;
-            *v = v0 + h * (3.0 * a - *pa);
-            *pv = v0;
-            *pa = a;
+        m.merge(Moved::over(pos.len(), |k, m| {
+            let v0 = vel[k];
+            let a = acc[k];
+            let dx = h * (3.0 * v0 - pv[k]);
+            let p = pos[k] + dx;
+            let v = v0 + h * (3.0 * a - pa[k]);
+            pos[k] = p;
+            vel[k] = v;
+            pv[k] = v0;
+            pa[k] = a;
             m.add(dx.norm2(), v.norm2());
-            m.outside |= !keep.holds(*p);
-        }
+            m.outside |= !keep.holds(p);
+        }));
         if T::ON {
             let (angle, omega, alpha) = (&mut g.angle[k0..n], &mut g.omega[k0..n], &g.alpha[k0..n]);
             let (pw, pal) = (&mut g.prev_omega[k0..n], &mut g.prev_alpha[k0..n]);
@@ -689,13 +728,15 @@ impl System {
         let keep = self.exit_box.unwrap_or(ExitBox::EVERYWHERE);
         let n = g.len();
         let (pos, vel, acc) = (&mut g.pos[k0..n], &mut g.vel[k0..n], &g.acc[k0..n]);
-        for ((p, v), &a) in pos.iter_mut().zip(vel).zip(acc) {
-            *v += h * a;
-            let dx = dt * *v;
-            *p += dx;
+        m.merge(Moved::over(pos.len(), |k, m| {
+            let v = vel[k] + h * acc[k];
+            let dx = dt * v;
+            let p = pos[k] + dx;
+            vel[k] = v;
+            pos[k] = p;
             m.add(dx.norm2(), v.norm2());
-            m.outside |= !keep.holds(*p);
-        }
+            m.outside |= !keep.holds(p);
+        }));
         if T::ON {
             let (angle, omega, alpha) = (&mut g.angle[k0..n], &mut g.omega[k0..n], &g.alpha[k0..n]);
             for ((th, w), &al) in angle.iter_mut().zip(omega).zip(alpha) {
