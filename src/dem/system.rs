@@ -176,6 +176,121 @@ impl PartialEq for Work {
     }
 }
 
+/// The grain state the contact loop reads.
+#[derive(Clone, Copy)]
+struct Kinematics<'a> {
+    pos: &'a [V2],
+    vel: &'a [V2],
+    rad: &'a [Real],
+    omega: &'a [Real],
+}
+
+/// What the contact loop reports besides the forces.
+struct ContactSums {
+    contacts: u64,
+    worst_ratio: Real,
+    worst_pair: Option<[u32; 2]>,
+}
+
+/// Add the contact forces of the listed pairs into `acc` (and the torques
+/// into `tq`), advance the histories, and track the largest overlap ratio
+/// above `worst_ratio`.
+#[inline(never)]
+#[allow(clippy::too_many_arguments)]
+fn contact_sums<T: Tangential>(
+    law: &LawCoefficients,
+    pairs: &[[u32; 2]],
+    xi: &mut [Real],
+    k: Kinematics<'_>,
+    acc: &mut [V2],
+    tq: &mut [Real],
+    mut worst_ratio: Real,
+) -> ContactSums {
+    // A division only for an overlap that may beat the worst: the filter is
+    // looser than the test by far more than the rounding of either side.
+    const FILTER: Real = 1.0 - 1e-9;
+    let Kinematics {
+        pos,
+        vel,
+        rad,
+        omega,
+    } = k;
+    let mut contacts = 0u64;
+    let mut worst_pair = None;
+    for (p, pr) in pairs.iter().enumerate() {
+        let (i, j) = (pr[0] as usize, pr[1] as usize);
+        let d = pos[i] - pos[j];
+        let r2 = d.norm2();
+        let rs = rad[i] + rad[j];
+        if r2 >= rs * rs {
+            if T::ON {
+                xi[p] = 0.0;
+            }
+            continue;
+        }
+        let r = r2.sqrt();
+        let nrm = (1.0 / r) * d;
+        let mut dummy = 0.0;
+        let x = if T::ON { &mut xi[p] } else { &mut dummy };
+        let spin = if T::ON {
+            rad[i] * omega[i] + rad[j] * omega[j]
+        } else {
+            0.0
+        };
+        let c = contact::law::<T>(law, rs - r, nrm, vel[i] - vel[j], spin, x);
+        acc[i] += c.force;
+        acc[j] -= c.force;
+        if T::ON {
+            tq[i] -= rad[i] * c.ft;
+            tq[j] -= rad[j] * c.ft;
+        }
+        contacts += 1;
+        let dmin = 2.0 * rad[i].min(rad[j]);
+        if c.delta > worst_ratio * dmin * FILTER {
+            let ratio = c.delta / dmin;
+            if ratio > worst_ratio {
+                worst_ratio = ratio;
+                worst_pair = Some(*pr);
+            }
+        }
+    }
+    ContactSums {
+        contacts,
+        worst_ratio,
+        worst_pair,
+    }
+}
+
+/// `for k in 0..n { body }`, with `m` one of four interleaved [`Moved`]
+/// records that are merged at the end, so that the running maximum is no
+/// chain of dependent steps. The maximum of the same numbers in any order
+/// is the same number, so the result does not depend on the interleaving.
+/// A macro, not a function taking a closure, so that the body is always
+/// inlined into the loop.
+macro_rules! moved_over {
+    ($n:expr, |$k:ident, $m:ident| $body:block) => {{
+        let n: usize = $n;
+        let mut lanes = [Moved::default(); 4];
+        let mut base = 0;
+        while base + 4 <= n {
+            for (l, $m) in lanes.iter_mut().enumerate() {
+                let $k = base + l;
+                $body
+            }
+            base += 4;
+        }
+        for $k in base..n {
+            let $m = &mut lanes[0];
+            $body
+        }
+        let [mut a, b, c, d] = lanes;
+        a.merge(b);
+        a.merge(c);
+        a.merge(d);
+        a
+    }};
+}
+
 /// What a position update reports, accumulated without branches so that
 /// the update loops stay straight-line code.
 #[derive(Clone, Copy, Debug, Default)]
@@ -210,30 +325,6 @@ impl Moved {
         };
         self.bad |= o.bad;
         self.outside |= o.outside;
-    }
-
-    /// Run `f(k, record)` for `k` in `0..n`, over four interleaved records
-    /// merged at the end, so that the running maximum is no chain of
-    /// dependent steps. The maximum of the same numbers in any order is the
-    /// same number, so the result does not depend on the interleaving.
-    #[inline(always)]
-    fn over(n: usize, mut f: impl FnMut(usize, &mut Moved)) -> Moved {
-        let mut lanes = [Moved::default(); 4];
-        let mut k = 0;
-        while k + 4 <= n {
-            for (l, m) in lanes.iter_mut().enumerate() {
-                f(k + l, m);
-            }
-            k += 4;
-        }
-        for k in k..n {
-            f(k, &mut lanes[0]);
-        }
-        let [mut a, b, c, d] = lanes;
-        a.merge(b);
-        a.merge(c);
-        a.merge(d);
-        a
     }
 }
 
@@ -532,51 +623,23 @@ impl System {
             g.alpha[k0..].fill(0.0);
         }
         let mut worst_ratio = self.monitor.window_overlap.ratio;
-        let mut worst_pair: Option<[u32; 2]> = None;
-        let mut contacts = 0u64;
-        {
-            let pos = &g.pos;
-            let vel = &g.vel;
-            let rad = &g.radius;
-            let om = &g.omega;
-            let acc = &mut g.acc;
-            let tq = &mut g.alpha;
-            let xis = &mut self.nlist.xi;
-            for (p, pr) in self.nlist.pairs.iter().enumerate() {
-                let (i, j) = (pr[0] as usize, pr[1] as usize);
-                let d = pos[i] - pos[j];
-                let r2 = d.norm2();
-                let rs = rad[i] + rad[j];
-                if r2 >= rs * rs {
-                    if T::ON {
-                        xis[p] = 0.0;
-                    }
-                    continue;
-                }
-                let r = r2.sqrt();
-                let nrm = (1.0 / r) * d;
-                let mut dummy = 0.0;
-                let xi = if T::ON { &mut xis[p] } else { &mut dummy };
-                let spin = if T::ON {
-                    rad[i] * om[i] + rad[j] * om[j]
-                } else {
-                    0.0
-                };
-                let c = contact::law::<T>(&law, rs - r, nrm, vel[i] - vel[j], spin, xi);
-                acc[i] += c.force;
-                acc[j] -= c.force;
-                if T::ON {
-                    tq[i] -= rad[i] * c.ft;
-                    tq[j] -= rad[j] * c.ft;
-                }
-                contacts += 1;
-                let ratio = c.delta / (2.0 * rad[i].min(rad[j]));
-                if ratio > worst_ratio {
-                    worst_ratio = ratio;
-                    worst_pair = Some(*pr);
-                }
-            }
-        }
+        let sums = contact_sums::<T>(
+            &law,
+            &self.nlist.pairs,
+            &mut self.nlist.xi,
+            Kinematics {
+                pos: &g.pos,
+                vel: &g.vel,
+                rad: &g.radius,
+                omega: &g.omega,
+            },
+            &mut g.acc,
+            &mut g.alpha,
+            worst_ratio,
+        );
+        let mut contacts = sums.contacts;
+        worst_ratio = sums.worst_ratio;
+        let mut worst_pair = sums.worst_pair;
         if let Some(plane) = self.plane {
             for k in 0..n {
                 if g.inv_mass[k] == 0.0 {
@@ -687,7 +750,7 @@ impl System {
         let n = g.len();
         let (pos, vel, acc) = (&mut g.pos[k0..n], &mut g.vel[k0..n], &g.acc[k0..n]);
         let (pv, pa) = (&mut g.prev_vel[k0..n], &mut g.prev_acc[k0..n]);
-        m.merge(Moved::over(pos.len(), |k, m| {
+        m.merge(moved_over!(pos.len(), |k, m| {
             let v0 = vel[k];
             let a = acc[k];
             let dx = h * (3.0 * v0 - pv[k]);
@@ -728,7 +791,7 @@ impl System {
         let keep = self.exit_box.unwrap_or(ExitBox::EVERYWHERE);
         let n = g.len();
         let (pos, vel, acc) = (&mut g.pos[k0..n], &mut g.vel[k0..n], &g.acc[k0..n]);
-        m.merge(Moved::over(pos.len(), |k, m| {
+        m.merge(moved_over!(pos.len(), |k, m| {
             let v = vel[k] + h * acc[k];
             let dx = dt * v;
             let p = pos[k] + dx;
