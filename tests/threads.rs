@@ -67,6 +67,10 @@ fn frictional_jet_is_identical_on_any_thread_count() {
         );
         assert!(!end.exits.is_empty(), "{scheme}: grains must leave");
         assert!(
+            end.nlist.cruising() > 0,
+            "{scheme}: the tail must still cruise, so the threads skip the block"
+        );
+        assert!(
             end.nlist.xi.iter().any(|&x| x != 0.0),
             "{scheme}: histories"
         );
@@ -87,6 +91,10 @@ fn frictionless_jet_is_identical_on_any_thread_count() {
             "{scheme}: the jet must be on the target"
         );
         assert!(!end.exits.is_empty(), "{scheme}: grains must leave");
+        assert!(
+            end.nlist.cruising() > 0,
+            "{scheme}: the tail must still cruise, so the threads skip the block"
+        );
     }
 }
 

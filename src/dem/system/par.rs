@@ -115,25 +115,32 @@ fn merge_worst(cur: &mut Worst, next: Worst) {
     }
 }
 
-/// Split the per-grain arrays into chunks of `len` grains (the optional
-/// arrays, when empty, give empty slices).
-fn grain_chunks(g: &mut Grains, len: usize) -> Vec<GrainChunk<'_>> {
-    let n = g.len();
+/// Split the per-grain arrays from grain `from` on into chunks of `len`
+/// grains (the optional arrays, when empty, give empty slices).
+fn grain_chunks(g: &mut Grains, from: usize, len: usize) -> Vec<GrainChunk<'_>> {
+    let n = g.len() - from;
     let count = n.div_ceil(len);
-    let mut pos = g.pos.chunks_mut(len);
-    let mut vel = g.vel.chunks_mut(len);
-    let mut acc = g.acc.chunks_mut(len);
-    let mut prev_vel = g.prev_vel.chunks_mut(len);
-    let mut prev_acc = g.prev_acc.chunks_mut(len);
-    let mut angle = g.angle.chunks_mut(len);
-    let mut omega = g.omega.chunks_mut(len);
-    let mut alpha = g.alpha.chunks_mut(len);
-    let mut prev_omega = g.prev_omega.chunks_mut(len);
-    let mut prev_alpha = g.prev_alpha.chunks_mut(len);
-    let mut plane_xi = g.plane_xi.chunks_mut(len);
+    fn tail<T>(v: &mut [T], from: usize) -> &mut [T] {
+        if v.is_empty() {
+            v
+        } else {
+            &mut v[from..]
+        }
+    }
+    let mut pos = tail(&mut g.pos, from).chunks_mut(len);
+    let mut vel = tail(&mut g.vel, from).chunks_mut(len);
+    let mut acc = tail(&mut g.acc, from).chunks_mut(len);
+    let mut prev_vel = tail(&mut g.prev_vel, from).chunks_mut(len);
+    let mut prev_acc = tail(&mut g.prev_acc, from).chunks_mut(len);
+    let mut angle = tail(&mut g.angle, from).chunks_mut(len);
+    let mut omega = tail(&mut g.omega, from).chunks_mut(len);
+    let mut alpha = tail(&mut g.alpha, from).chunks_mut(len);
+    let mut prev_omega = tail(&mut g.prev_omega, from).chunks_mut(len);
+    let mut prev_alpha = tail(&mut g.prev_alpha, from).chunks_mut(len);
+    let mut plane_xi = tail(&mut g.plane_xi, from).chunks_mut(len);
     (0..count)
         .map(|c| GrainChunk {
-            k0: c * len,
+            k0: from + c * len,
             pos: pos.next().unwrap_or_default(),
             vel: vel.next().unwrap_or_default(),
             acc: acc.next().unwrap_or_default(),
@@ -336,15 +343,17 @@ impl System {
         let h = 0.5 * self.dt;
         let plane = self.plane;
         let bx = self.exit_box;
+        // The cruising grains `0..k0` feel nothing (their `a` stays zero)
+        // and take the one displacement of the block, below.
+        let k0 = self.first_active();
         let s = &self.work.par;
-        let n = self.grains.len();
-        let len = chunk_len(n, threads);
+        let len = chunk_len(self.grains.len() - k0, threads);
         let g = &mut self.grains;
         let radius = std::mem::take(&mut g.radius);
         let inv_mass = std::mem::take(&mut g.inv_mass);
         let inv_inertia = std::mem::take(&mut g.inv_inertia);
         let body_force = std::mem::take(&mut g.body_force);
-        let part_b: Vec<Partial> = grain_chunks(g, len)
+        let part_b: Vec<Partial> = grain_chunks(g, k0, len)
             .into_par_iter()
             .map(|c| {
                 let mut part = Partial::default();
@@ -494,11 +503,15 @@ impl System {
         }
         self.monitor.contacts = contacts;
         if let After::Ab2 { .. } = after {
-            self.after_move(super::Moved {
+            // As in `ab2_update`: v = v(n−1) = V and a = a(n−1) = 0.
+            let vc = self.nlist.cruise.vel;
+            let mut m = self.cruise_move(k0, h * (3.0 * vc - vc));
+            m.merge(super::Moved {
                 max_dx2,
                 bad,
                 outside: false,
             });
+            self.after_move(m);
         }
     }
 
@@ -507,9 +520,9 @@ impl System {
         let h = 0.5 * self.dt;
         let dt = self.dt;
         let bx = self.exit_box;
-        let n = self.grains.len();
-        let len = chunk_len(n, threads);
-        let parts: Vec<Partial> = grain_chunks(&mut self.grains, len)
+        let k0 = self.first_active();
+        let len = chunk_len(self.grains.len() - k0, threads);
+        let parts: Vec<Partial> = grain_chunks(&mut self.grains, k0, len)
             .into_par_iter()
             .map(|c| {
                 let mut part = Partial::default();
@@ -543,10 +556,14 @@ impl System {
             bad |= p.bad;
             self.pending_exit.extend_from_slice(&p.exits);
         }
-        self.after_move(super::Moved {
+        // As in `verlet_kick_drift`: a = 0, so v stays V.
+        let vc = self.nlist.cruise.vel;
+        let mut m = self.cruise_move(k0, dt * (vc + h * V2::ZERO));
+        m.merge(super::Moved {
             max_dx2,
             bad,
             outside: false,
         });
+        self.after_move(m);
     }
 }
