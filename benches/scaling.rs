@@ -1,0 +1,283 @@
+//! Scaling with the jet's width: `R_jet` = 15, 30, 60, 120 d with the grain
+//! count scaled by `R_jet²` (8 000 to 512 000 grains), so that the jet keeps
+//! its shape. Each case is run in a process of its own (for a clean peak
+//! memory reading) and reports:
+//!
+//! - the free-flight rate: the steps before the impact, when every jet grain
+//!   is in the cruising block (time per grain-step);
+//! - the dense rate: a fixed number of steps after the impact, the time left
+//!   after the cruising grains' share (at the free-flight rate) divided by
+//!   the grain-steps of the active grains;
+//! - the peak memory per grain (VmHWM less the process's size before the
+//!   scene was built, over the grain count);
+//! - with `--threads 2` as well, the speed-up of the steps after the impact
+//!   and whether the state is bit-identical (SHA-256 of every position,
+//!   velocity and spin, by stable id).
+//!
+//! ```sh
+//! cargo bench --bench scaling                  # all cases, results/bench/scaling.{md,csv}
+//! cargo bench --bench scaling -- --max-r 60    # skip the 512k-grain case
+//! cargo bench --bench scaling -- --steps 2000  # steps after the impact (default 5000)
+//! ```
+//!
+//! Times are wall-clock, one case at a time; a shared machine distorts them.
+
+use granjet::dem::system::System;
+use granjet::scene::build::Scene;
+use granjet::scene::job::JobSpec;
+use sha2::{Digest, Sha256};
+use std::fmt::Write as _;
+use std::process::Command;
+use std::time::Instant;
+
+const RADII: [f64; 4] = [15.0, 30.0, 60.0, 120.0];
+
+fn main() {
+    let args: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| a != "--bench")
+        .collect();
+    let value = |name: &str| {
+        args.iter()
+            .position(|a| a == name)
+            .and_then(|i| args.get(i + 1))
+            .map(|v| {
+                v.parse::<f64>()
+                    .unwrap_or_else(|_| panic!("{name} {v}: give a number"))
+            })
+    };
+    let steps = value("--steps").unwrap_or(5000.0) as u64;
+    if let Some(r) = value("--case") {
+        let threads = value("--threads").unwrap_or(1.0) as usize;
+        case(r, threads, steps);
+        return;
+    }
+    let max_r = value("--max-r").unwrap_or(120.0);
+    let exe = std::env::current_exe().unwrap();
+    let mut rows = Vec::new();
+    for r in RADII.into_iter().filter(|&r| r <= max_r) {
+        let threads: &[usize] = if r == RADII.iter().copied().filter(|&x| x <= max_r).fold(0.0, f64::max) {
+            &[1, 2]
+        } else {
+            &[1]
+        };
+        for &t in threads {
+            eprintln!("[scaling] R_jet = {r}, {t} thread(s), {steps} steps after the impact");
+            let out = Command::new(&exe)
+                .args(["--case", &r.to_string(), "--threads", &t.to_string()])
+                .args(["--steps", &steps.to_string()])
+                .output()
+                .expect("run a case");
+            assert!(
+                out.status.success(),
+                "case R_jet = {r} failed: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+            let line = String::from_utf8(out.stdout).unwrap();
+            rows.push(Row::parse(line.trim()));
+        }
+    }
+    report(&rows, steps);
+}
+
+/// One case's results, as the child prints them (one CSV line).
+struct Row {
+    r_jet: f64,
+    threads: usize,
+    grains: usize,
+    free_ns: f64,
+    dense_ns: f64,
+    after_s: f64,
+    active_share: f64,
+    bytes_per_grain: f64,
+    digest: String,
+}
+
+impl Row {
+    const HEADER: &'static str = "r_jet,threads,grains,free_ns_per_grain_step,dense_ns_per_grain_step,after_impact_s,active_share,bytes_per_grain,digest";
+
+    fn parse(line: &str) -> Row {
+        let f: Vec<&str> = line.split(',').collect();
+        assert_eq!(f.len(), 9, "bad case line {line:?}");
+        let num = |i: usize| f[i].parse::<f64>().unwrap();
+        Row {
+            r_jet: num(0),
+            threads: num(1) as usize,
+            grains: num(2) as usize,
+            free_ns: num(3),
+            dense_ns: num(4),
+            after_s: num(5),
+            active_share: num(6),
+            bytes_per_grain: num(7),
+            digest: f[8].to_string(),
+        }
+    }
+
+    fn csv(&self) -> String {
+        format!(
+            "{},{},{},{:.3},{:.3},{:.4},{:.5},{:.1},{}",
+            self.r_jet,
+            self.threads,
+            self.grains,
+            self.free_ns,
+            self.dense_ns,
+            self.after_s,
+            self.active_share,
+            self.bytes_per_grain,
+            self.digest
+        )
+    }
+}
+
+/// Resident memory of this process, in bytes: (current, peak).
+fn memory() -> (f64, f64) {
+    let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+    let field = |name: &str| {
+        status
+            .lines()
+            .find(|l| l.starts_with(name))
+            .and_then(|l| l.split_whitespace().nth(1))
+            .and_then(|v| v.parse::<f64>().ok())
+            .map_or(f64::NAN, |kb| kb * 1024.0)
+    };
+    (field("VmRSS:"), field("VmHWM:"))
+}
+
+fn scene(r_jet: f64) -> System {
+    let grains = (8000.0 * (r_jet / 15.0).powi(2)).round() as usize;
+    let s = r_jet / 15.0;
+    let toml = format!(
+        "seed = 1\n[scene.jet]\nphi0 = 0.9\ndispersity = \"bi\"\ngrains = {grains}\nr_jet = {r_jet}\n\
+         exit_box = {{ x_min = {}, x_max = 1.0e6, y_abs_max = {} }}\n\
+         [material]\ntc = 0.1\ne = 0.75\nmu_p = 0.0\n[integrator]\nscheme = \"ab2\"\ndt_over_tc = 0.02\n",
+        -20.0 * s,
+        80.0 * s
+    );
+    let dir = std::env::temp_dir().join(format!("granjet-scaling-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let job = dir.join("job.toml");
+    std::fs::write(&job, toml).unwrap();
+    let spec = JobSpec::load(&job).unwrap();
+    let sys = Scene::build(&spec, &job).unwrap().system;
+    std::fs::remove_dir_all(&dir).ok();
+    sys
+}
+
+/// Run `n` steps one at a time; returns (seconds, active grain-steps, cruising grain-steps).
+fn run(sys: &mut System, n: u64, pool: Option<&rayon::ThreadPool>) -> (f64, f64, f64) {
+    let (mut active, mut cruising) = (0.0, 0.0);
+    let t = Instant::now();
+    for _ in 0..n {
+        sys.run_on(1, pool);
+        let c = sys.nlist.cruising();
+        cruising += c as f64;
+        active += (sys.grains.len() - c) as f64;
+    }
+    (t.elapsed().as_secs_f64(), active, cruising)
+}
+
+fn case(r_jet: f64, threads: usize, steps: u64) {
+    let (rss0, _) = memory();
+    let mut sys = scene(r_jet);
+    let pool = (threads > 1).then(|| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+    });
+    let pool = pool.as_ref();
+    let grains = sys.grains.len();
+    // Before the impact (t < 0): the jet cruises; the first build forms the block.
+    let before = ((-sys.time()) / sys.dt).floor() as u64;
+    sys.run_on(1, pool);
+    let (t_free, _, free_gs) = run(&mut sys, before.saturating_sub(1), pool);
+    let free = t_free / free_gs.max(1.0);
+    let (t_after, active, cruising) = run(&mut sys, steps, pool);
+    let dense = (t_after - cruising * free) / active.max(1.0);
+    let (_, peak) = memory();
+    let mut h = Sha256::new();
+    let g = &sys.grains;
+    let mut order: Vec<usize> = (0..g.len()).collect();
+    order.sort_by_key(|&k| g.id[k]);
+    for k in order {
+        for v in [g.pos[k].x, g.pos[k].y, g.vel[k].x, g.vel[k].y, g.omega[k]] {
+            h.update(v.to_le_bytes());
+        }
+    }
+    let digest: String = h.finalize().iter().take(8).map(|b| format!("{b:02x}")).collect();
+    let row = Row {
+        r_jet,
+        threads,
+        grains,
+        free_ns: free * 1e9,
+        dense_ns: dense * 1e9,
+        after_s: t_after,
+        active_share: active / (active + cruising),
+        bytes_per_grain: (peak - rss0) / grains as f64,
+        digest,
+    };
+    println!("{}", row.csv());
+}
+
+fn report(rows: &[Row], steps: u64) {
+    let mut csv = String::from(Row::HEADER);
+    csv.push('\n');
+    for r in rows {
+        csv.push_str(&r.csv());
+        csv.push('\n');
+    }
+    let base = rows.iter().find(|r| r.threads == 1).expect("a one-thread case");
+    let mut md = format!(
+        "# Scaling with the jet's width\n\n\
+         `cargo bench --bench scaling` ({}, `PHYSICS_VERSION` {}). Frictionless bi-disperse jet, φ̃0 = 0.9, \
+         grain count 8000 (R_jet/15)², exit box scaled with R_jet; {steps} steps (Δt = 0.002) after the impact. \
+         Wall-clock times, one case at a time.\n\n\
+         | R_jet | threads | grains | free flight (ns/grain-step) | dense (ns/grain-step) | dense ÷ smallest | after impact (s) | active share | peak memory (B/grain) | state digest |\n\
+         |---|---|---|---|---|---|---|---|---|---|\n",
+        granjet::build_info::ENGINE_VERSION,
+        granjet::PHYSICS_VERSION
+    );
+    for r in rows {
+        writeln!(
+            md,
+            "| {} | {} | {} | {:.2} | {:.1} | {:.2} | {:.2} | {:.1} % | {:.0} | `{}` |",
+            r.r_jet,
+            r.threads,
+            r.grains,
+            r.free_ns,
+            r.dense_ns,
+            r.dense_ns / base.dense_ns,
+            r.after_s,
+            100.0 * r.active_share,
+            r.bytes_per_grain,
+            r.digest
+        )
+        .unwrap();
+    }
+    if let (Some(one), Some(two)) = (
+        rows.iter().rev().find(|r| r.threads == 1),
+        rows.iter().rev().find(|r| r.threads == 2),
+    ) {
+        writeln!(
+            md,
+            "\nThreads at R_jet = {} ({} grains): 2 threads take {:.2} s after the impact against {:.2} s on 1, \
+             a speed-up of **{:.2}×**; the states are {}.",
+            two.r_jet,
+            two.grains,
+            two.after_s,
+            one.after_s,
+            one.after_s / two.after_s,
+            if one.digest == two.digest {
+                "bit-identical"
+            } else {
+                "DIFFERENT"
+            }
+        )
+        .unwrap();
+    }
+    std::fs::create_dir_all("results/bench").unwrap();
+    std::fs::write("results/bench/scaling.csv", csv).unwrap();
+    std::fs::write("results/bench/scaling.md", &md).unwrap();
+    print!("{md}");
+    eprintln!("wrote results/bench/scaling.md, results/bench/scaling.csv");
+}
