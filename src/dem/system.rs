@@ -707,16 +707,24 @@ impl System {
     }
 
     /// Track the displacement bound, exits and non-finite values after a
-    /// position update.
+    /// position update (`m.outside`: some active grain may have left; the
+    /// cruising ones were seen to by `cruise_move`).
     fn after_move(&mut self, m: Moved) {
         self.nlist.drift += m.max_dx2.sqrt();
         if m.bad && self.monitor.non_finite_step.is_none() {
             self.monitor.non_finite_step = Some(self.step);
         }
-        if let (true, Some(b)) = (m.outside, &self.exit_box) {
+        if m.outside {
+            self.find_exits(self.first_active()..self.grains.len());
+        }
+    }
+
+    /// Record the grains of `range` outside the exit box as pending exits.
+    fn find_exits(&mut self, range: std::ops::Range<usize>) {
+        if let Some(b) = &self.exit_box {
             let pos = &self.grains.pos;
             self.pending_exit.extend(
-                (0..pos.len())
+                range
                     .filter(|&k| !b.contains(pos[k]))
                     .map(|k| k as u32),
             );
@@ -724,16 +732,20 @@ impl System {
     }
 
     /// Move the cruising grains `0..k0` by the one displacement `dx` they all
-    /// take.
+    /// take, and record those that left as pending exits.
     fn cruise_move(&mut self, k0: usize, dx: V2) -> Moved {
         let mut m = Moved::default();
         if k0 == 0 {
             return m;
         }
         let keep = self.exit_box.unwrap_or(ExitBox::EVERYWHERE);
+        let mut outside = false;
         for p in &mut self.grains.pos[..k0] {
             *p += dx;
-            m.outside |= !keep.holds(*p);
+            outside |= !keep.holds(*p);
+        }
+        if outside {
+            self.find_exits(0..k0);
         }
         m.add(dx.norm2(), self.nlist.cruise.vel.norm2());
         m
