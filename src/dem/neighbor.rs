@@ -74,6 +74,8 @@ struct Scratch {
     order: Vec<u32>,
     active: Vec<u32>,
     keep: Vec<u32>,
+    /// The new order from the block's first lost entry on.
+    tail: Vec<u32>,
     gone: Vec<bool>,
     near: Vec<bool>,
     old: Vec<(u64, Real)>,
@@ -344,8 +346,15 @@ impl NeighborList {
                 .extend((0..nb0).filter(|&k| !s.gone[k]).map(|k| k as u32));
         }
         let nb1 = s.keep.len();
-        // The block stays in place when its survivors are its first entries.
-        let prefix = s.keep.last().is_none_or(|&k| k as usize + 1 == nb1);
+        // The block's entries before the first one it lost stay in place
+        // (`keep` is ascending, so `keep[q] == q` up to there); the hand-over
+        // takes grains near the front, which is the block's end.
+        let first_lost = s
+            .keep
+            .iter()
+            .enumerate()
+            .position(|(q, &k)| k as usize != q)
+            .unwrap_or(nb1);
         s.active
             .extend((nb0..n).filter(|&k| !s.gone[k]).map(|k| k as u32));
 
@@ -374,13 +383,10 @@ impl NeighborList {
             s.order[*slot as usize] = k;
             *slot += 1;
         }
-        if prefix {
-            // The block kept its place: only the active part moves.
-            grains.permute_from(nb1, &s.order, permute);
-        } else {
-            s.keep.extend_from_slice(&s.order);
-            grains.permute_from(0, &s.keep, permute);
-        }
+        s.tail.clear();
+        s.tail.extend_from_slice(&s.keep[first_lost..]);
+        s.tail.extend_from_slice(&s.order);
+        grains.permute_from(first_lost, &s.tail, permute);
         self.cruise.len = nb1 as u32;
 
         // 5. Pairs, half stencil: same cell (j > i), +x, and the three cells of the next row.
