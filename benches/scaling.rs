@@ -56,7 +56,13 @@ fn main() {
     let exe = std::env::current_exe().unwrap();
     let mut rows = Vec::new();
     for r in RADII.into_iter().filter(|&r| r <= max_r) {
-        let threads: &[usize] = if r == RADII.iter().copied().filter(|&x| x <= max_r).fold(0.0, f64::max) {
+        let threads: &[usize] = if r
+            == RADII
+                .iter()
+                .copied()
+                .filter(|&x| x <= max_r)
+                .fold(0.0, f64::max)
+        {
             &[1, 2]
         } else {
             &[1]
@@ -204,7 +210,12 @@ fn case(r_jet: f64, threads: usize, steps: u64) {
             h.update(v.to_le_bytes());
         }
     }
-    let digest: String = h.finalize().iter().take(8).map(|b| format!("{b:02x}")).collect();
+    let digest: String = h
+        .finalize()
+        .iter()
+        .take(8)
+        .map(|b| format!("{b:02x}"))
+        .collect();
     let row = Row {
         r_jet,
         threads,
@@ -226,7 +237,10 @@ fn report(rows: &[Row], steps: u64) {
         csv.push_str(&r.csv());
         csv.push('\n');
     }
-    let base = rows.iter().find(|r| r.threads == 1).expect("a one-thread case");
+    let base = rows
+        .iter()
+        .find(|r| r.threads == 1)
+        .expect("a one-thread case");
     let mut md = format!(
         "# Scaling with the jet's width\n\n\
          `cargo bench --bench scaling` ({}, `PHYSICS_VERSION` {}). Frictionless bi-disperse jet, φ̃0 = 0.9, \

@@ -140,6 +140,9 @@ struct Work {
     par: par::Scratch,
     /// Do the work the cruising shortcut skips (tests of the shortcut).
     no_skip: bool,
+    /// Bounding box `[lo, hi]` of the cruising block, moved with it; `None`
+    /// after a re-ordering, until the next move measures it again.
+    cruise_box: Option<[V2; 2]>,
 }
 
 /// Everything a scene gives to make a [`System`].
@@ -289,6 +292,25 @@ macro_rules! moved_over {
         a.merge(d);
         a
     }};
+}
+
+/// `[lo, hi]` corners of the points' bounding box; NaN corners if a
+/// coordinate is NaN, so that no containment test passes.
+fn bounding_box(pts: &[V2]) -> [V2; 2] {
+    let mut lo = V2::new(Real::INFINITY, Real::INFINITY);
+    let mut hi = V2::new(Real::NEG_INFINITY, Real::NEG_INFINITY);
+    let mut nan = false;
+    for p in pts {
+        lo = V2::new(lo.x.min(p.x), lo.y.min(p.y));
+        hi = V2::new(hi.x.max(p.x), hi.y.max(p.y));
+        nan |= p.x.is_nan() | p.y.is_nan();
+    }
+    if nan {
+        let n = V2::new(Real::NAN, Real::NAN);
+        [n, n]
+    } else {
+        [lo, hi]
+    }
 }
 
 /// What a position update reports, accumulated without branches so that
@@ -589,6 +611,7 @@ impl System {
         );
         w.resolved = true;
         w.par.springs_valid = false;
+        w.cruise_box = None;
     }
 
     /// Array index of a stable id, if the grain is still present.
@@ -723,11 +746,8 @@ impl System {
     fn find_exits(&mut self, range: std::ops::Range<usize>) {
         if let Some(b) = &self.exit_box {
             let pos = &self.grains.pos;
-            self.pending_exit.extend(
-                range
-                    .filter(|&k| !b.contains(pos[k]))
-                    .map(|k| k as u32),
-            );
+            self.pending_exit
+                .extend(range.filter(|&k| !b.contains(pos[k])).map(|k| k as u32));
         }
     }
 
@@ -738,14 +758,22 @@ impl System {
         if k0 == 0 {
             return m;
         }
-        let keep = self.exit_box.unwrap_or(ExitBox::EVERYWHERE);
-        let mut outside = false;
-        for p in &mut self.grains.pos[..k0] {
+        let block = &mut self.grains.pos[..k0];
+        for p in block.iter_mut() {
             *p += dx;
-            outside |= !keep.holds(*p);
         }
-        if outside {
-            self.find_exits(0..k0);
+        if let Some(keep) = self.exit_box {
+            // Rounding is monotonic, so the smallest of the moved positions is
+            // the moved smallest one: the box stays exact as it moves, and the
+            // block is inside the exit box when both its corners are.
+            let [lo, hi] = match self.work.cruise_box {
+                Some([lo, hi]) => [lo + dx, hi + dx],
+                None => bounding_box(block),
+            };
+            self.work.cruise_box = Some([lo, hi]);
+            if !(keep.holds(lo) && keep.holds(hi)) {
+                self.find_exits(0..k0);
+            }
         }
         m.add(dx.norm2(), self.nlist.cruise.vel.norm2());
         m
