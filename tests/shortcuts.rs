@@ -101,3 +101,37 @@ fn cruising_shortcut_equals_doing_all_the_work() {
         );
     }
 }
+
+#[test]
+fn cruising_grains_leave_as_they_would_without_the_shortcut() {
+    // The block's exit check goes through its bounding box, moved with it.
+    // An exit box that cuts the jet's sides and back makes those grains
+    // leave from the block, which the whole jet is in at the first step;
+    // the rest must then go on exactly as without the shortcut.
+    for scheme in ["ab2", "velocity-verlet"] {
+        let toml = format!(
+            "seed = 4\n[scene.jet]\nphi0 = 0.9\ngrains = 600\nr_jet = 5.0\n\
+             exit_box = {{ x_min = -20.0, x_max = 30.0, y_abs_max = 3.0 }}\n\
+             [material]\ntc = 0.1\ne = 0.75\nmu_p = 0.0\n[integrator]\nscheme = \"{scheme}\"\n"
+        );
+        let mut fast = scene(&toml).system;
+        let mut full = fast.clone();
+        for _ in 0..10 {
+            fast.run(300);
+            full.run_without_cruise_shortcut(300);
+            let what = format!("{scheme}, step {}", fast.step);
+            assert!(fast.grains == full.grains, "{what}: grains differ");
+            assert_eq!(fast.exits, full.exits, "{what}: exits differ");
+        }
+        let sides = fast.exits.iter().filter(|e| e.pos.y.abs() > 3.0).count();
+        let back = fast.exits.iter().filter(|e| e.pos.x > 30.0).count();
+        assert!(
+            sides > 50 && back > 50,
+            "{scheme}: {sides} left sideways, {back} at the back"
+        );
+        assert!(
+            fast.nlist.cruising() > 0,
+            "{scheme}: the block must still cruise"
+        );
+    }
+}
