@@ -43,10 +43,12 @@ pub fn run(a: PlanArgs) -> granjet::error::Result<()> {
         );
     }
     println!(
-        "total: {} on one core ({:.2e} grain-steps at {:.1e} grain-steps/s, the reference scene's measured rate)",
+        "total: {} on one core ({:.2e} grain-steps at {:.1e} grain-steps/s frictionless, {:.1e} frictional: \
+         the reference jobs' measured rates)",
         granjet::engine::cost::human(total),
         c.jobs.iter().map(|j| JobCost::estimate(&j.spec).grain_steps()).sum::<f64>(),
-        granjet::engine::cost::GRAIN_STEPS_PER_SECOND
+        granjet::engine::cost::GRAIN_STEPS_PER_SECOND_FRICTIONLESS,
+        granjet::engine::cost::GRAIN_STEPS_PER_SECOND_FRICTIONAL
     );
     Ok(())
 }

@@ -2,9 +2,15 @@
 
 use crate::scene::job::{JobSpec, SceneSpec};
 
-/// Grain-steps per second of the reference scene on one core of the
-/// development machine (README, Performance): the rate estimates use.
-pub const GRAIN_STEPS_PER_SECOND: f64 = 4.6e7;
+/// Grain-steps per second of the frictionless reference job
+/// (`campaigns/jobs/reference.toml`) on one core of the development machine,
+/// as the job reports it at its end (the median of `benches/lammps.sh`,
+/// README, Performance): the rate estimates of frictionless jobs use.
+pub const GRAIN_STEPS_PER_SECOND_FRICTIONLESS: f64 = 7.0e7;
+
+/// The same for its frictional twin (`reference-mu0.2.toml`): histories and
+/// rotation cost about half as much again.
+pub const GRAIN_STEPS_PER_SECOND_FRICTIONAL: f64 = 4.4e7;
 
 /// The size of a job.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -13,6 +19,8 @@ pub struct JobCost {
     pub grains: usize,
     /// Steps.
     pub steps: u64,
+    /// μp > 0: the frictional rate applies.
+    pub frictional: bool,
 }
 
 impl JobCost {
@@ -31,6 +39,7 @@ impl JobCost {
         JobCost {
             grains,
             steps: ((spec.run.t_end - t0) / dt).round().max(0.0) as u64,
+            frictional: m.mu_p > 0.0,
         }
     }
 
@@ -39,9 +48,18 @@ impl JobCost {
         self.grains as f64 * self.steps as f64
     }
 
+    /// The measured rate that applies (grain-steps per second).
+    pub fn rate(&self) -> f64 {
+        if self.frictional {
+            GRAIN_STEPS_PER_SECOND_FRICTIONAL
+        } else {
+            GRAIN_STEPS_PER_SECOND_FRICTIONLESS
+        }
+    }
+
     /// Estimated wall seconds on one core.
     pub fn seconds(&self) -> f64 {
-        self.grain_steps() / GRAIN_STEPS_PER_SECOND
+        self.grain_steps() / self.rate()
     }
 }
 
