@@ -334,7 +334,7 @@ impl Moved {
         } else {
             self.max_dx2
         };
-        self.bad |= !(dx2 + v2 < Real::INFINITY);
+        self.bad |= !(dx2 + v2).is_finite();
     }
 
     /// Take in another record.
@@ -814,7 +814,7 @@ impl System {
                 *w = w0 + h * (3.0 * al - *pal);
                 *pw = w0;
                 *pal = al;
-                m.bad |= !(w.abs() < Real::INFINITY);
+                m.bad |= !w.is_finite();
             }
         }
         self.after_move(m);
