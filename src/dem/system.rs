@@ -188,6 +188,19 @@ struct Kinematics<'a> {
     omega: &'a [Real],
 }
 
+impl Kinematics<'_> {
+    /// Grain `k` as one side of a contact (no spin without friction).
+    #[inline(always)]
+    fn side<T: Tangential>(&self, k: usize) -> Side {
+        Side {
+            pos: self.pos[k],
+            vel: self.vel[k],
+            omega: if T::ON { self.omega[k] } else { 0.0 },
+            radius: self.rad[k],
+        }
+    }
+}
+
 /// What the contact loop reports besides the forces.
 struct ContactSums {
     contacts: u64,
@@ -212,35 +225,17 @@ fn contact_sums<T: Tangential>(
     // A division only for an overlap that may beat the worst: the filter is
     // looser than the test by far more than the rounding of either side.
     const FILTER: Real = 1.0 - 1e-9;
-    let Kinematics {
-        pos,
-        vel,
-        rad,
-        omega,
-    } = k;
+    let rad = k.rad;
     let mut contacts = 0u64;
     let mut worst_pair = None;
     for (p, pr) in pairs.iter().enumerate() {
         let (i, j) = (pr[0] as usize, pr[1] as usize);
-        let d = pos[i] - pos[j];
-        let r2 = d.norm2();
-        let rs = rad[i] + rad[j];
-        if r2 >= rs * rs {
-            if T::ON {
-                xi[p] = 0.0;
-            }
-            continue;
-        }
-        let r = r2.sqrt();
-        let nrm = (1.0 / r) * d;
         let mut dummy = 0.0;
         let x = if T::ON { &mut xi[p] } else { &mut dummy };
-        let spin = if T::ON {
-            rad[i] * omega[i] + rad[j] * omega[j]
-        } else {
-            0.0
+        let Some(c) = contact::pair::<T>(law, &k.side::<T>(i), &k.side::<T>(j), x) else {
+            *x = 0.0;
+            continue;
         };
-        let c = contact::law::<T>(law, rs - r, nrm, vel[i] - vel[j], spin, x);
         acc[i] += c.force;
         acc[j] -= c.force;
         if T::ON {

@@ -285,7 +285,13 @@ impl System {
         s.out.resize(np, PairOut::default());
         let part_a: Vec<Partial> = {
             let g = &self.grains;
-            let (pos, vel, rad, om) = (&g.pos, &g.vel, &g.radius, &g.omega);
+            let k = super::Kinematics {
+                pos: &g.pos,
+                vel: &g.vel,
+                rad: &g.radius,
+                omega: &g.omega,
+            };
+            let rad = &g.radius;
             let pairs = &self.nlist.pairs;
             let len = chunk_len(np, threads);
             let mut xis = self.nlist.xi.chunks_mut(len);
@@ -302,26 +308,15 @@ impl System {
                     for (q, o) in out.iter_mut().enumerate() {
                         let pr = pairs[p0 + q];
                         let (i, j) = (pr[0] as usize, pr[1] as usize);
-                        let d = pos[i] - pos[j];
-                        let r2 = d.norm2();
-                        let rs = rad[i] + rad[j];
-                        if r2 >= rs * rs {
-                            if T::ON {
-                                xis[q] = 0.0;
-                            }
-                            o.touch = false;
-                            continue;
-                        }
-                        let r = r2.sqrt();
-                        let nrm = (1.0 / r) * d;
                         let mut dummy = 0.0;
                         let xi = if T::ON { &mut xis[q] } else { &mut dummy };
-                        let spin = if T::ON {
-                            rad[i] * om[i] + rad[j] * om[j]
-                        } else {
-                            0.0
+                        let Some(c) =
+                            contact::pair::<T>(&law, &k.side::<T>(i), &k.side::<T>(j), xi)
+                        else {
+                            *xi = 0.0;
+                            o.touch = false;
+                            continue;
                         };
-                        let c = contact::law::<T>(&law, rs - r, nrm, vel[i] - vel[j], spin, xi);
                         *o = PairOut {
                             force: c.force,
                             ft: c.ft,
