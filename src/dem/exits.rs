@@ -16,10 +16,11 @@ pub struct ExitBox {
 }
 
 impl ExitBox {
-    /// True when `p` is inside (kept).
+    /// True when `p` is inside (kept). Without short-circuits, so that the
+    /// update loops that call it stay branch-free.
     #[inline(always)]
     pub fn contains(&self, p: V2) -> bool {
-        p.x >= self.x_min && p.x <= self.x_max && p.y.abs() <= self.y_abs_max
+        (p.x >= self.x_min) & (p.x <= self.x_max) & (p.y.abs() <= self.y_abs_max)
     }
 
     /// The box that holds every finite point.
@@ -28,12 +29,6 @@ impl ExitBox {
         x_max: Real::INFINITY,
         y_abs_max: Real::INFINITY,
     };
-
-    /// [`ExitBox::contains`] without short-circuits, for branch-free loops.
-    #[inline(always)]
-    pub fn holds(&self, p: V2) -> bool {
-        (p.x >= self.x_min) & (p.x <= self.x_max) & (p.y.abs() <= self.y_abs_max)
-    }
 }
 
 /// The record of one deleted grain.

@@ -766,7 +766,7 @@ impl System {
                 None => bounding_box(block),
             };
             self.work.cruise_box = Some([lo, hi]);
-            if !(keep.holds(lo) && keep.holds(hi)) {
+            if !(keep.contains(lo) && keep.contains(hi)) {
                 self.find_exits(0..k0);
             }
         }
@@ -796,7 +796,7 @@ impl System {
             pv[k] = v0;
             pa[k] = a;
             m.add(dx.norm2(), v.norm2());
-            m.outside |= !keep.holds(p);
+            m.outside |= !keep.contains(p);
         }));
         if T::ON {
             let (angle, omega, alpha) = (&mut g.angle[k0..n], &mut g.omega[k0..n], &g.alpha[k0..n]);
@@ -833,7 +833,7 @@ impl System {
             vel[k] = v;
             pos[k] = p;
             m.add(dx.norm2(), v.norm2());
-            m.outside |= !keep.holds(p);
+            m.outside |= !keep.contains(p);
         }));
         if T::ON {
             let (angle, omega, alpha) = (&mut g.angle[k0..n], &mut g.omega[k0..n], &g.alpha[k0..n]);
