@@ -8,7 +8,8 @@
 //! together, more than the skin; the caller tracks that bound.
 //!
 //! Tangential histories live beside the pairs and are carried from one list
-//! to the next by the pair's stable ids, so a rebuild never changes physics.
+//! to the next by the pair's grains, followed through the re-ordering, so a
+//! rebuild never changes physics.
 //!
 //! **Cruising grains** (model.md, "What the scene does not need"): jet grains
 //! in rigid free flight — all with one velocity, no force, no neighbour within
@@ -76,9 +77,16 @@ struct Scratch {
     keep: Vec<u32>,
     /// The new order from the block's first lost entry on.
     tail: Vec<u32>,
+    /// Active grains near enough to the block to reach one of its grains.
+    reach: Vec<u32>,
     gone: Vec<bool>,
     near: Vec<bool>,
-    old: Vec<(u64, Real)>,
+    /// Touching pairs of the old list and their histories.
+    old: Vec<([u32; 2], Real)>,
+    /// New index of each old one (`u32::MAX`: dropped).
+    new_of: Vec<u32>,
+    /// Old histories grouped by their pair's lower new index: (higher, ξ).
+    by_low: Vec<(u32, Real)>,
 }
 
 /// Scratch is not state: it never makes two lists differ.
@@ -86,13 +94,6 @@ impl PartialEq for Scratch {
     fn eq(&self, _: &Self) -> bool {
         true
     }
-}
-
-/// Key of a pair of stable ids, independent of their order.
-#[inline]
-fn pair_key(a: u32, b: u32) -> u64 {
-    let (lo, hi) = if a < b { (a, b) } else { (b, a) };
-    ((lo as u64) << 32) | hi as u64
 }
 
 /// A bounding box that grows point by point.
@@ -120,6 +121,20 @@ impl Bounds {
     }
     fn is_empty(&self) -> bool {
         self.x0 > self.x1
+    }
+    /// The box grown by `h` on every side.
+    fn widened(&self, h: Real) -> Bounds {
+        Bounds {
+            x0: self.x0 - h,
+            y0: self.y0 - h,
+            x1: self.x1 + h,
+            y1: self.y1 + h,
+        }
+    }
+    /// True when `p` is in the closed box (false for NaN).
+    #[inline]
+    fn holds(&self, p: V2) -> bool {
+        (p.x >= self.x0) & (p.x <= self.x1) & (p.y >= self.y0) & (p.y <= self.y1)
     }
 }
 
@@ -227,18 +242,16 @@ impl NeighborList {
         check_cruise: bool,
     ) {
         let s = &mut self.scratch;
-        // 1. Histories of touching pairs, keyed by stable ids.
+        // 1. Histories of touching pairs, by their grains' current indices.
         s.old.clear();
         if keep_history {
-            for (p, &x) in self.pairs.iter().zip(&self.xi) {
-                if x != 0.0 {
-                    s.old.push((
-                        pair_key(grains.id[p[0] as usize], grains.id[p[1] as usize]),
-                        x,
-                    ));
-                }
-            }
-            s.old.sort_unstable_by_key(|e| e.0);
+            s.old.extend(
+                self.pairs
+                    .iter()
+                    .zip(&self.xi)
+                    .filter(|e| *e.1 != 0.0)
+                    .map(|(&p, &x)| (p, x)),
+            );
         }
 
         let n = grains.len();
@@ -261,41 +274,51 @@ impl NeighborList {
         let h = 2.0 * rmax.max(self.cruise.rmax) + self.skin;
 
         // 3. Cruising grains within reach of an active grain (closer than
-        //    `Ri + Rj + skin`) become active. Active grains are binned on a
-        //    grid one cell wider than they reach; the 3 × 3 cells around each
-        //    are marked, and only a cruising grain in a marked cell is
-        //    measured against the active grains of its neighbourhood.
+        //    `Ri + Rj + skin`, which is less than `h`) become active. Only
+        //    the active grains within `h` of the block's bounding box can
+        //    reach one; they are binned on a grid one cell wider than they
+        //    reach, the 3 × 3 cells around each are marked, and only a
+        //    cruising grain in a marked cell is measured against the active
+        //    grains of its neighbourhood.
         s.active.clear();
         s.keep.clear();
-        if nb0 > 0 && !bounds.is_empty() {
-            let wide = Bounds {
-                x0: bounds.x0 - h,
-                y0: bounds.y0 - h,
-                x1: bounds.x1 + h,
-                y1: bounds.y1 + h,
-            };
-            let grid = Grid::new(&wide, h);
+        s.reach.clear();
+        let mut reach_bounds = Bounds::EMPTY;
+        if nb0 > 0 {
+            let mut block = Bounds::EMPTY;
+            for k in 0..nb0 {
+                if !s.gone[k] {
+                    block.add(grains.pos[k]);
+                }
+            }
+            let near_block = block.widened(h);
+            for k in nb0..n {
+                let p = grains.pos[k];
+                if !s.gone[k] && near_block.holds(p) {
+                    s.reach.push(k as u32);
+                    reach_bounds.add(p);
+                }
+            }
+        }
+        if !s.reach.is_empty() {
+            let grid = Grid::new(&reach_bounds.widened(h), h);
             let ncell = grid.len();
             s.near.clear();
             s.near.resize(ncell, false);
             s.cell.clear();
             s.count.clear();
             s.count.resize(ncell + 1, 0);
-            for k in nb0..n {
-                if !s.gone[k] {
-                    let (cx, cy) = grid.coords(grains.pos[k]);
-                    for y in cy.saturating_sub(1)..=(cy + 1).min(grid.ncy - 1) {
-                        let row = y * grid.ncx;
-                        for x in cx.saturating_sub(1)..=(cx + 1).min(grid.ncx - 1) {
-                            s.near[row + x] = true;
-                        }
+            for &k in &s.reach {
+                let (cx, cy) = grid.coords(grains.pos[k as usize]);
+                for y in cy.saturating_sub(1)..=(cy + 1).min(grid.ncy - 1) {
+                    let row = y * grid.ncx;
+                    for x in cx.saturating_sub(1)..=(cx + 1).min(grid.ncx - 1) {
+                        s.near[row + x] = true;
                     }
-                    let c = cy * grid.ncx + cx;
-                    s.cell.push(c as u32);
-                    s.count[c + 1] += 1;
-                } else {
-                    s.cell.push(u32::MAX);
                 }
+                let c = cy * grid.ncx + cx;
+                s.cell.push(c as u32);
+                s.count[c + 1] += 1;
             }
             for c in 0..ncell {
                 s.count[c + 1] += s.count[c];
@@ -303,13 +326,11 @@ impl NeighborList {
             s.start.clear();
             s.start.extend_from_slice(&s.count);
             s.order.clear();
-            s.order.resize(s.count[ncell] as usize, 0);
-            for (q, &c) in s.cell.iter().enumerate() {
-                if c != u32::MAX {
-                    let slot = &mut s.count[c as usize];
-                    s.order[*slot as usize] = (nb0 + q) as u32;
-                    *slot += 1;
-                }
+            s.order.resize(s.reach.len(), 0);
+            for (&k, &c) in s.reach.iter().zip(&s.cell) {
+                let slot = &mut s.count[c as usize];
+                s.order[*slot as usize] = k;
+                *slot += 1;
             }
             let skin = self.skin;
             for k in 0..nb0 {
@@ -389,13 +410,16 @@ impl NeighborList {
         grains.permute_from(first_lost, &s.tail, permute);
         self.cruise.len = nb1 as u32;
 
-        // 5. Pairs, half stencil: same cell (j > i), +x, and the three cells of the next row.
-        self.pairs.clear();
+        // 5. Pairs, half stencil: the rest of the same cell and the +x cell
+        //    (contiguous in the sorted arrays), then the three cells of the
+        //    next row (contiguous too). Every candidate is written and kept
+        //    by advancing the length, so the loop has no unpredictable branch.
         let skin = self.skin;
-        let pos = &grains.pos;
-        let rad = &grains.radius;
-        let kind = &grains.kind;
+        let (pos, rad, kind) = (&grains.pos[..], &grains.radius[..], &grains.kind[..]);
         let (ncx, ncy) = (grid.ncx, grid.ncy);
+        let buf = &mut self.pairs;
+        buf.clear();
+        let mut len = 0;
         for cy in 0..ncy {
             for cx in 0..ncx {
                 let c = cy * ncx + cx;
@@ -403,42 +427,41 @@ impl NeighborList {
                 if a0 == a1 {
                     continue;
                 }
-                let mut stencil = [(0usize, 0usize); 2];
-                let mut ns = 0;
-                if cx + 1 < ncx {
-                    stencil[ns] = (s.start[c + 1] as usize, s.start[c + 2] as usize);
-                    ns += 1;
-                }
-                if cy + 1 < ncy {
-                    let lo = cx.saturating_sub(1);
-                    let hi = (cx + 1).min(ncx - 1);
-                    let r0 = (cy + 1) * ncx;
-                    // Cells lo..=hi of the next row are contiguous in the sorted arrays.
-                    stencil[ns] = (s.start[r0 + lo] as usize, s.start[r0 + hi + 1] as usize);
-                    ns += 1;
+                let same_end = if cx + 1 < ncx {
+                    s.start[c + 2] as usize
+                } else {
+                    a1
+                };
+                let (r0, r1) = if cy + 1 < ncy {
+                    let row = (cy + 1) * ncx;
+                    let (lo, hi) = (cx.saturating_sub(1), (cx + 1).min(ncx - 1));
+                    (s.start[row + lo] as usize, s.start[row + hi + 1] as usize)
+                } else {
+                    (0, 0)
+                };
+                // Room for every candidate of this cell's grains.
+                let most = len + (a1 - a0) * (same_end - a0 + r1 - r0);
+                if buf.len() < most {
+                    buf.resize(most.max(2 * buf.len()), [0, 0]);
                 }
                 for i in a0..a1 {
                     let pi = pos[i];
                     let ri_s = rad[i] + skin;
                     let jet_i = kind[i] == Kind::Jet;
-                    let scan = |j0: usize, j1: usize, pairs: &mut Vec<[u32; 2]>| {
+                    for (j0, j1) in [(i + 1, same_end), (r0, r1)] {
                         for j in j0..j1 {
-                            if !jet_i && kind[j] != Kind::Jet {
-                                continue;
-                            }
                             let cut = ri_s + rad[j];
-                            if (pi - pos[j]).norm2() < cut * cut {
-                                pairs.push([i as u32, j as u32]);
-                            }
+                            let near = (pi - pos[j]).norm2() < cut * cut;
+                            buf[len] = [i as u32, j as u32];
+                            len += (near & (jet_i | (kind[j] == Kind::Jet))) as usize;
                         }
-                    };
-                    scan(i + 1, a1, &mut self.pairs);
-                    for &(j0, j1) in &stencil[..ns] {
-                        scan(j0, j1, &mut self.pairs);
                     }
                 }
             }
         }
+        buf.truncate(len);
+        let pos = &grains.pos;
+        let rad = &grains.radius;
         if check_cruise {
             for i in 0..nb1 {
                 for j in 0..grains.len() {
@@ -450,16 +473,51 @@ impl NeighborList {
             }
         }
 
-        // 6. Histories, by stable ids.
+        // 6. Histories: each old pair's grains at their new indices, grouped
+        //    by the lower one (a counting sort), then looked up pair by pair.
         self.xi.clear();
         if keep_history {
-            let old = &s.old;
-            self.xi.extend(self.pairs.iter().map(|p| {
-                let key = pair_key(grains.id[p[0] as usize], grains.id[p[1] as usize]);
-                match old.binary_search_by_key(&key, |e| e.0) {
-                    Ok(k) => old[k].1,
-                    Err(_) => 0.0,
+            s.new_of.clear();
+            s.new_of.resize(n, u32::MAX);
+            for (k, v) in s.new_of[..first_lost].iter_mut().enumerate() {
+                *v = k as u32;
+            }
+            for (q, &k) in s.tail.iter().enumerate() {
+                s.new_of[k as usize] = (first_lost + q) as u32;
+            }
+            let n_new = grains.len();
+            s.count.clear();
+            s.count.resize(n_new + 1, 0);
+            let mut w = 0;
+            for q in 0..s.old.len() {
+                let ([a, b], x) = s.old[q];
+                let (a, b) = (s.new_of[a as usize], s.new_of[b as usize]);
+                if a != u32::MAX && b != u32::MAX {
+                    s.old[w] = ([a.min(b), a.max(b)], x);
+                    s.count[a.min(b) as usize + 1] += 1;
+                    w += 1;
                 }
+            }
+            s.old.truncate(w);
+            for k in 0..n_new {
+                s.count[k + 1] += s.count[k];
+            }
+            s.start.clear();
+            s.start.extend_from_slice(&s.count);
+            s.by_low.clear();
+            s.by_low.resize(w, (0, 0.0));
+            for &([lo, hi], x) in &s.old {
+                let slot = &mut s.count[lo as usize];
+                s.by_low[*slot as usize] = (hi, x);
+                *slot += 1;
+            }
+            let (start, by_low) = (&s.start, &s.by_low);
+            self.xi.extend(self.pairs.iter().map(|&[i, j]| {
+                let (lo, hi) = (i.min(j), i.max(j));
+                by_low[start[lo as usize] as usize..start[lo as usize + 1] as usize]
+                    .iter()
+                    .find(|e| e.0 == hi)
+                    .map_or(0.0, |e| e.1)
             }));
         }
         self.drift = 0.0;
