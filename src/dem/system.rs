@@ -225,13 +225,31 @@ fn contact_sums<T: Tangential>(
     // A division only for an overlap that may beat the worst: the filter is
     // looser than the test by far more than the rounding of either side.
     const FILTER: Real = 1.0 - 1e-9;
-    let rad = k.rad;
+    // Every array cut to one length: one bounds check per index.
+    let n = k.pos.len();
+    let (pos, rad) = (&k.pos[..n], &k.rad[..n]);
+    let k = Kinematics {
+        pos,
+        vel: &k.vel[..n],
+        rad,
+        omega: if T::ON { &k.omega[..n] } else { k.omega },
+    };
+    let acc = &mut acc[..n];
+    let tq = if T::ON { &mut tq[..n] } else { tq };
     let mut contacts = 0u64;
     let mut worst_pair = None;
     for (p, pr) in pairs.iter().enumerate() {
         let (i, j) = (pr[0] as usize, pr[1] as usize);
+        assert!(i < n && j < n, "pair ({i}, {j}) of {n} grains");
         let mut dummy = 0.0;
         let x = if T::ON { &mut xi[p] } else { &mut dummy };
+        // The law's own contact test, from positions and radii alone, before
+        // anything else of the pair is loaded.
+        let rs = rad[i] + rad[j];
+        if (pos[i] - pos[j]).norm2() >= rs * rs {
+            *x = 0.0;
+            continue;
+        }
         let Some(c) = contact::pair::<T>(law, &k.side::<T>(i), &k.side::<T>(j), x) else {
             *x = 0.0;
             continue;
