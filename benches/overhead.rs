@@ -1,0 +1,165 @@
+//! The engine's overhead around the DEM: a whole job (`run_job`: frames to
+//! HDF5 through the writer thread, MCAP telemetry, checkpoints, progress,
+//! all at the job's defaults) against the same steps of the bare DEM core
+//! (`System::run` on the scene the job builds), run one after the other in
+//! one process, repeated.
+//!
+//! ```sh
+//! taskset -c 1 cargo bench --bench overhead                          # reference job, 3 repeats
+//! taskset -c 1 cargo bench --bench overhead -- --repeats 5 JOB.toml ...
+//! ```
+//!
+//! Run it pinned to one core (`taskset`), so that the writer thread's work
+//! is counted in the wall time as well. It prints, per job, the wall and CPU
+//! seconds (user + system, every thread) of both, with min/median/max, and
+//! the overhead `job / bare − 1` per repeat pair; it writes
+//! `results/bench/overhead.md`. Both runs must end with the same grains,
+//! which the bench checks.
+
+use granjet::engine::job::{run_job, RunOptions};
+use granjet::engine::run::Outcome;
+use granjet::scene::build::Scene;
+use granjet::scene::job::JobSpec;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// CPU seconds (user + system) of this process so far, every thread.
+fn cpu_seconds() -> f64 {
+    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    // Fields after the command name (which is in parentheses): utime is the
+    // 14th field of the line, stime the 15th, in clock ticks.
+    let rest = stat.rsplit_once(')').map_or("", |r| r.1);
+    let f: Vec<f64> = rest
+        .split_whitespace()
+        .map(|v| v.parse().unwrap_or(f64::NAN))
+        .collect();
+    let ticks = 100.0; // USER_HZ on Linux
+    (f.get(11).copied().unwrap_or(f64::NAN) + f.get(12).copied().unwrap_or(f64::NAN)) / ticks
+}
+
+/// (wall s, cpu s, grains left) of `f`.
+fn measure(f: impl FnOnce() -> usize) -> (f64, f64, usize) {
+    let (c0, t0) = (cpu_seconds(), Instant::now());
+    let left = f();
+    (t0.elapsed().as_secs_f64(), cpu_seconds() - c0, left)
+}
+
+fn median(v: &[f64]) -> f64 {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    let n = s.len();
+    if n % 2 == 1 {
+        s[n / 2]
+    } else {
+        0.5 * (s[n / 2 - 1] + s[n / 2])
+    }
+}
+
+fn spread(v: &[f64]) -> (f64, f64, f64) {
+    let min = v.iter().copied().fold(f64::INFINITY, f64::min);
+    let max = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    (min, median(v), max)
+}
+
+fn main() {
+    let mut args: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| a != "--bench")
+        .collect();
+    let mut repeats = 3usize;
+    if let Some(i) = args.iter().position(|a| a == "--repeats") {
+        let v = args.get(i + 1).cloned().unwrap_or_default();
+        repeats = v
+            .parse()
+            .ok()
+            .filter(|&r| r > 0)
+            .unwrap_or_else(|| panic!("--repeats {v}: give a whole number >= 1"));
+        args.drain(i..=i + 1);
+    }
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let jobs: Vec<PathBuf> = if args.is_empty() {
+        vec![root.join("campaigns/jobs/reference.toml")]
+    } else {
+        args.iter().map(PathBuf::from).collect()
+    };
+    let work = root.join("target/overhead");
+    let mut md = format!(
+        "# Engine overhead around the DEM\n\n\
+         `cargo bench --bench overhead` ({}, `PHYSICS_VERSION` {}), pinned to one core with `taskset`. \
+         Per repeat, the whole job (`run_job`: frames, telemetry, checkpoints and progress at the job's \
+         defaults) and then the bare DEM core (`System::run` over the same steps of the same scene), \
+         in one process. Overhead = job / bare − 1 per repeat pair; min / median / max over {repeats} repeats.\n\n\
+         | job | job wall (s) | bare wall (s) | overhead, wall | overhead, CPU (all threads) |\n\
+         |---|---|---|---|---|\n",
+        granjet::build_info::ENGINE_VERSION,
+        granjet::PHYSICS_VERSION
+    );
+    for job in &jobs {
+        let name = job.file_stem().unwrap().to_string_lossy().to_string();
+        let (mut jw, mut bw, mut ow, mut oc) = (vec![], vec![], vec![], vec![]);
+        for r in 1..=repeats {
+            let dir = work.join(&name);
+            std::fs::remove_dir_all(&dir).ok();
+            eprintln!("[overhead {name} {r}/{repeats}] job");
+            let (w1, c1, left1) = measure(|| whole_job(job, &dir));
+            std::fs::remove_dir_all(&dir).ok();
+            eprintln!("[overhead {name} {r}/{repeats}] bare DEM");
+            let (w2, c2, left2) = measure(|| bare(job));
+            assert_eq!(
+                left1, left2,
+                "{name}: the job and the bare run end with different grains"
+            );
+            eprintln!(
+                "[overhead {name} {r}/{repeats}] job {w1:.2} s ({c1:.2} s CPU), bare {w2:.2} s ({c2:.2} s CPU)"
+            );
+            jw.push(w1);
+            bw.push(w2);
+            ow.push(w1 / w2 - 1.0);
+            oc.push(c1 / c2 - 1.0);
+        }
+        let pct = |v: &[f64]| {
+            let (a, m, b) = spread(v);
+            format!("**{:.1} %** ({:.1} … {:.1})", 100.0 * m, 100.0 * a, 100.0 * b)
+        };
+        let secs = |v: &[f64]| {
+            let (a, m, b) = spread(v);
+            format!("{m:.2} ({a:.2} … {b:.2})")
+        };
+        writeln!(
+            md,
+            "| `{name}` | {} | {} | {} | {} |",
+            secs(&jw),
+            secs(&bw),
+            pct(&ow),
+            pct(&oc)
+        )
+        .unwrap();
+    }
+    print!("{md}");
+    let out = root.join("results/bench/overhead.md");
+    std::fs::write(&out, &md).unwrap_or_else(|e| panic!("{}: {e}", out.display()));
+    eprintln!("wrote {}", out.display());
+}
+
+/// The whole job, as `granjet job` runs it; returns the grains left.
+fn whole_job(job: &Path, dir: &Path) -> usize {
+    let opts = RunOptions {
+        quiet: false,
+        threads: 1,
+        checkpoint_every: None,
+    };
+    match run_job(job, dir, opts).unwrap_or_else(|e| panic!("{}: {e}", job.display())) {
+        Outcome::Done(Some(r)) => r.grains_left,
+        other => panic!("{}: unexpected outcome {other:?}", job.display()),
+    }
+}
+
+/// The same steps of the bare DEM core; returns the grains left.
+fn bare(job: &Path) -> usize {
+    let spec = JobSpec::load(job).unwrap_or_else(|e| panic!("{}: {e}", job.display()));
+    let scene = Scene::build(&spec, job).unwrap_or_else(|e| panic!("{}: {e}", job.display()));
+    let mut sys = scene.system;
+    sys.run(scene.steps);
+    sys.grains.len()
+}
