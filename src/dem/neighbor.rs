@@ -439,12 +439,13 @@ impl NeighborList {
                 } else {
                     (0, 0)
                 };
-                // Room for every candidate of this cell's grains.
-                let most = len + (a1 - a0) * (same_end - a0 + r1 - r0);
-                if buf.len() < most {
-                    buf.resize(most.max(2 * buf.len()), [0, 0]);
-                }
                 for i in a0..a1 {
+                    // Room for every candidate of grain `i` (per grain, not
+                    // per cell: one crowded cell must not ask for its square).
+                    let most = len + (same_end - i - 1) + (r1 - r0);
+                    if buf.len() < most {
+                        buf.resize(most.max(2 * buf.len()), [0, 0]);
+                    }
                     let pi = pos[i];
                     let ri_s = rad[i] + skin;
                     let jet_i = kind[i] == Kind::Jet;
@@ -691,5 +692,40 @@ mod tests {
             assert_eq!(a.min(b), 0.0);
             assert_eq!(a.max(b), 0.99);
         }
+    }
+
+    #[test]
+    fn a_crowded_cell_reserves_per_grain_not_its_square() {
+        // A grain far away makes the cells huge: the 3000 others, 2 d apart
+        // (no pair), all fall in one cell. The pair buffer must grow by the
+        // candidates of one grain at a time (some n), not by n² for the cell.
+        let g = |x: Real| GrainInit {
+            kind: Kind::Jet,
+            species: 0,
+            pos: V2::new(x, 0.0),
+            vel: V2::ZERO,
+            omega: 0.0,
+            diameter: 1.0,
+            mass: 1.0,
+            body_force: V2::ZERO,
+        };
+        let n = 3000;
+        let mut inits: Vec<GrainInit> = (0..n).map(|k| g(2.0 * k as Real)).collect();
+        inits.push(g(1e300));
+        let mut grains = Grains::from_inits(&inits, false);
+        let mut nl = NeighborList::new(0.08);
+        nl.rebuild(
+            &mut grains,
+            &[],
+            false,
+            &mut PermuteScratch::default(),
+            false,
+        );
+        assert!(nl.pairs.is_empty());
+        assert!(
+            nl.pairs.capacity() < 4 * n,
+            "capacity {} for {n} grains",
+            nl.pairs.capacity()
+        );
     }
 }
