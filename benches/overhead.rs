@@ -10,7 +10,7 @@
 //! ```
 //!
 //! Run it pinned to one core (`taskset`), so that the writer thread's work
-//! is counted in the wall time as well. It prints, per job, the wall and CPU
+//! is counted in the wall time as well. The two alternate which runs first. It prints, per job, the wall and CPU
 //! seconds (user + system, every thread) of both, with min/median/max, and
 //! the overhead `job / bare − 1` per repeat pair; it writes
 //! `results/bench/overhead.md`. Both runs must end with the same grains,
@@ -87,9 +87,9 @@ fn main() {
     let mut md = format!(
         "# Engine overhead around the DEM\n\n\
          `cargo bench --bench overhead` ({}, `PHYSICS_VERSION` {}), pinned to one core with `taskset`. \
-         Per repeat, the whole job (`run_job`: frames, telemetry, checkpoints and progress at the job's \
-         defaults) and then the bare DEM core (`System::run` over the same steps of the same scene), \
-         in one process. Overhead = job / bare − 1 per repeat pair; min / median / max over {repeats} repeats.\n\n\
+         Per repeat, the whole job (`run_job`: frames, telemetry, checkpoints, progress and the in-job \
+         measurement at the job's defaults) and the bare DEM core (`System::run` over the same steps of \
+         the same scene), in one process, alternating which goes first. Overhead = job / bare − 1 per repeat pair; min / median / max over {repeats} repeats.\n\n\
          | job | job wall (s) | bare wall (s) | overhead, wall | overhead, CPU (all threads) |\n\
          |---|---|---|---|---|\n",
         granjet::build_info::ENGINE_VERSION,
@@ -100,12 +100,25 @@ fn main() {
         let (mut jw, mut bw, mut ow, mut oc) = (vec![], vec![], vec![], vec![]);
         for r in 1..=repeats {
             let dir = work.join(&name);
-            std::fs::remove_dir_all(&dir).ok();
-            eprintln!("[overhead {name} {r}/{repeats}] job");
-            let (w1, c1, left1) = measure(|| whole_job(job, &dir));
-            std::fs::remove_dir_all(&dir).ok();
-            eprintln!("[overhead {name} {r}/{repeats}] bare DEM");
-            let (w2, c2, left2) = measure(|| bare(job));
+            let job_run = || {
+                std::fs::remove_dir_all(&dir).ok();
+                eprintln!("[overhead {name} {r}/{repeats}] job");
+                let m = measure(|| whole_job(job, &dir));
+                std::fs::remove_dir_all(&dir).ok();
+                m
+            };
+            let bare_run = || {
+                eprintln!("[overhead {name} {r}/{repeats}] bare DEM");
+                measure(|| bare(job))
+            };
+            // Alternate which goes first, so that an order effect cancels.
+            let ((w1, c1, left1), (w2, c2, left2)) = if r % 2 == 1 {
+                let a = job_run();
+                (a, bare_run())
+            } else {
+                let b = bare_run();
+                (job_run(), b)
+            };
             assert_eq!(
                 left1, left2,
                 "{name}: the job and the bare run end with different grains"
