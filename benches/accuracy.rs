@@ -28,6 +28,7 @@
 mod common;
 
 use common::collision::worst_errors;
+use common::median;
 use granjet::dem::system::Scheme;
 use granjet::engine::job::{run_job, RunOptions};
 use granjet::engine::run::Outcome;
@@ -285,18 +286,6 @@ fn read_meshes(frames: &Path) -> Vec<Mesh> {
             q: qi.map(|k| row[k]),
         })
         .collect()
-}
-
-/// Median of a non-empty list.
-fn median(v: &[f64]) -> f64 {
-    let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    let n = s.len();
-    if n % 2 == 1 {
-        s[n / 2]
-    } else {
-        0.5 * (s[n / 2 - 1] + s[n / 2])
-    }
 }
 
 /// Per quantity: median and max over the fitted meshes of `|x − x_ref|/σ`,

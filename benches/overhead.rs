@@ -16,6 +16,10 @@
 //! `results/bench/overhead.md`. Both runs must end with the same grains,
 //! which the bench checks.
 
+#[path = "../tests/common/mod.rs"]
+mod common;
+
+use common::median;
 use granjet::engine::job::{run_job, RunOptions};
 use granjet::engine::run::Outcome;
 use granjet::scene::build::Scene;
@@ -43,17 +47,6 @@ fn measure(f: impl FnOnce() -> usize) -> (f64, f64, usize) {
     let (c0, t0) = (cpu_seconds(), Instant::now());
     let left = f();
     (t0.elapsed().as_secs_f64(), cpu_seconds() - c0, left)
-}
-
-fn median(v: &[f64]) -> f64 {
-    let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    let n = s.len();
-    if n % 2 == 1 {
-        s[n / 2]
-    } else {
-        0.5 * (s[n / 2 - 1] + s[n / 2])
-    }
 }
 
 fn spread(v: &[f64]) -> (f64, f64, f64) {

@@ -664,9 +664,9 @@ mod tests {
     use crate::dem::grains::{GrainInit, Grains, Kind, PermuteScratch};
     use crate::math::V2;
 
-    #[test]
-    fn a_grain_flung_far_away_leaves_a_valid_grid() {
-        let g = |x: Real| GrainInit {
+    /// A jet grain of diameter 1 at rest at `(x, 0)`.
+    fn jet_at(x: Real) -> GrainInit {
+        GrainInit {
             kind: Kind::Jet,
             species: 0,
             pos: V2::new(x, 0.0),
@@ -675,9 +675,13 @@ mod tests {
             diameter: 1.0,
             mass: 1.0,
             body_force: V2::ZERO,
-        };
+        }
+    }
+
+    #[test]
+    fn a_grain_flung_far_away_leaves_a_valid_grid() {
         for far in [1e7, 1e300, Real::MAX] {
-            let mut grains = Grains::from_inits(&[g(0.0), g(0.99), g(far)], false);
+            let mut grains = Grains::from_inits(&[jet_at(0.0), jet_at(0.99), jet_at(far)], false);
             let mut nl = NeighborList::new(0.08);
             nl.rebuild(
                 &mut grains,
@@ -699,19 +703,9 @@ mod tests {
         // A grain far away makes the cells huge: the 3000 others, 2 d apart
         // (no pair), all fall in one cell. The pair buffer must grow by the
         // candidates of one grain at a time (some n), not by n² for the cell.
-        let g = |x: Real| GrainInit {
-            kind: Kind::Jet,
-            species: 0,
-            pos: V2::new(x, 0.0),
-            vel: V2::ZERO,
-            omega: 0.0,
-            diameter: 1.0,
-            mass: 1.0,
-            body_force: V2::ZERO,
-        };
         let n = 3000;
-        let mut inits: Vec<GrainInit> = (0..n).map(|k| g(2.0 * k as Real)).collect();
-        inits.push(g(1e300));
+        let mut inits: Vec<GrainInit> = (0..n).map(|k| jet_at(2.0 * k as Real)).collect();
+        inits.push(jet_at(1e300));
         let mut grains = Grains::from_inits(&inits, false);
         let mut nl = NeighborList::new(0.08);
         nl.rebuild(

@@ -68,3 +68,15 @@ pub fn assert_same_frames(a: &Path, b: &Path) {
 pub mod ab2;
 pub mod collision;
 pub mod scan;
+
+/// Median of a non-empty list.
+pub fn median(v: &[f64]) -> f64 {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    let n = s.len();
+    if n % 2 == 1 {
+        s[n / 2]
+    } else {
+        0.5 * (s[n / 2 - 1] + s[n / 2])
+    }
+}
