@@ -678,18 +678,18 @@ mod tests {
         }
     }
 
+    /// A frictionless list (skin 0.08) after its first build.
+    fn first_build(grains: &mut Grains) -> NeighborList {
+        let mut nl = NeighborList::new(0.08);
+        nl.rebuild(grains, &[], false, &mut PermuteScratch::default(), false);
+        nl
+    }
+
     #[test]
     fn a_grain_flung_far_away_leaves_a_valid_grid() {
         for far in [1e7, 1e300, Real::MAX] {
             let mut grains = Grains::from_inits(&[jet_at(0.0), jet_at(0.99), jet_at(far)], false);
-            let mut nl = NeighborList::new(0.08);
-            nl.rebuild(
-                &mut grains,
-                &[],
-                false,
-                &mut PermuteScratch::default(),
-                false,
-            );
+            let nl = first_build(&mut grains);
             assert_eq!(nl.pairs.len(), 1, "far = {far:e}");
             let [i, j] = nl.pairs[0];
             let (a, b) = (grains.pos[i as usize].x, grains.pos[j as usize].x);
@@ -707,14 +707,7 @@ mod tests {
         let mut inits: Vec<GrainInit> = (0..n).map(|k| jet_at(2.0 * k as Real)).collect();
         inits.push(jet_at(1e300));
         let mut grains = Grains::from_inits(&inits, false);
-        let mut nl = NeighborList::new(0.08);
-        nl.rebuild(
-            &mut grains,
-            &[],
-            false,
-            &mut PermuteScratch::default(),
-            false,
-        );
+        let nl = first_build(&mut grains);
         assert!(nl.pairs.is_empty());
         assert!(
             nl.pairs.capacity() < 4 * n,
