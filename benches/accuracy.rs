@@ -1,9 +1,9 @@
 //! Speed against error: the reference scene at five `Δt/tc` with both
-//! integrators, each job's wall time against the error of its binary
-//! collisions and of its mesh observables.
+//! integrators, five seeds each, each setting's CPU time against the error
+//! of its binary collisions and of its mesh observables.
 //!
 //! ```sh
-//! nice -n 10 cargo bench --bench accuracy             # all runs (≈ 10 min of one core)
+//! nice -n 10 cargo bench --bench accuracy             # all 50 runs (≈ 25 min of one core)
 //! nice -n 10 cargo bench --bench accuracy -- --reuse  # reuse finished runs of an earlier call
 //! nice -n 10 cargo bench --bench accuracy -- --t-end 150  # a shorter variant (window 90 ≤ t < 150)
 //! ```
@@ -12,17 +12,17 @@
 //! go to `target/accuracy/`. Runs are made one at a time, each on one thread.
 //!
 //! - Jobs: `campaigns/jobs/reference.toml` (8000 grains, to t = 300, window
-//!   180 ≤ t < 300; `--t-end` shortens it) at every `Δt/tc` of [`RATIOS`] with AB2 and velocity
-//!   Verlet, and at the default `Δt/tc = 0.02` (AB2) with the seeds of
-//!   [`SEEDS`] (seed 1 is the sweep's own run).
+//!   180 ≤ t < 300; `--t-end` shortens it) at every `Δt/tc` of [`RATIOS`]
+//!   with AB2 and velocity Verlet, each with the seeds of [`SEEDS`].
 //! - Collisions: the phase-scanned worst relative errors of restitution and
 //!   contact duration of a head-on collision of two free jet grains
 //!   (`tests/common/collision.rs`, as `tests/physics.rs`), worst over the
 //!   three species pairs.
 //! - Observables: φ, P, Tg, μ* of every fitted mesh (layers a and b, the
-//!   rules of `granjet reduce`) from `/observables/meshes`, against the AB2
-//!   `Δt/tc = 0.005` run (one common reference), in units of the seed-to-seed
-//!   standard deviation at AB2 0.02.
+//!   rules of `granjet reduce`) from `/observables/meshes`, averaged over the
+//!   seeds of a setting; the shift of that mean from the AB2
+//!   `Δt/tc = 0.005` mean (one common reference), in units of the
+//!   seed-to-seed standard deviation pooled over the settings.
 
 #[path = "../tests/common/mod.rs"]
 mod common;
@@ -47,9 +47,7 @@ use std::time::Instant;
 const RATIOS: [f64; 5] = [0.005, 0.01, 0.02, 0.05, 0.1];
 /// The reference run: AB2 at this `Δt/tc`, seed 1.
 const REF_RATIO: f64 = 0.005;
-/// The default `Δt/tc`, at which the seed spread is measured (AB2).
-const SEED_RATIO: f64 = 0.02;
-/// Seeds of the spread (seed 1 is also the sweep's seed).
+/// The seeds of every setting.
 const SEEDS: [u64; 5] = [1, 2, 3, 4, 5];
 /// The observables compared: column of `/observables/meshes`, label.
 const QS: [(&str, &str); 4] = [("phi", "φ"), ("p", "P"), ("tg", "Tg"), ("mu_star", "μ*")];
@@ -127,27 +125,24 @@ fn main() {
         base.run.t_end = t;
     }
 
-    // The jobs, one at a time: the reference and the seeds first, then the
-    // rest of the sweep.
-    let mut plan = vec![(Scheme::Ab2, REF_RATIO, 1)];
-    plan.extend(SEEDS.map(|s| (Scheme::Ab2, SEED_RATIO, s)));
+    // The jobs, one at a time: every seed of every setting, the reference
+    // setting first.
+    let mut settings = vec![(Scheme::Ab2, REF_RATIO)];
     for scheme in SCHEMES {
         for r in RATIOS {
-            if !plan.contains(&(scheme, r, 1)) {
-                plan.push((scheme, r, 1));
+            if !settings.contains(&(scheme, r)) {
+                settings.push((scheme, r));
             }
         }
     }
-    let mut runs: Vec<Run> = plan
-        .into_iter()
-        .map(|(scheme, r, seed)| job(&root, &base, scheme, r, seed, reuse, report_only))
-        .collect();
-    // Report order: the sweep by integrator and Δt/tc, then the other seeds.
-    runs.sort_by(|a, b| {
-        (a.seed, scheme_name(a.scheme))
-            .cmp(&(b.seed, scheme_name(b.scheme)))
-            .then(a.ratio.total_cmp(&b.ratio))
-    });
+    let total = settings.len() * SEEDS.len();
+    let mut runs: Vec<Run> = Vec::with_capacity(total);
+    for &(scheme, r) in &settings {
+        for seed in SEEDS {
+            eprint!("[{}/{total}] ", runs.len() + 1);
+            runs.push(job(&root, &base, scheme, r, seed, reuse, report_only));
+        }
+    }
 
     // Binary collisions.
     let mut coll = Vec::new();
@@ -288,8 +283,8 @@ fn read_meshes(frames: &Path) -> Vec<Mesh> {
         .collect()
 }
 
-/// Per quantity: median and max over the fitted meshes of `|x − x_ref|/σ`,
-/// and the mean of the signed `(x − x_ref)/σ`.
+/// Per quantity: median and max over the fitted meshes of `|Δ|/σ`, and the
+/// mean of the signed `Δ/σ`, where `Δ` is the shift of the ensemble mean.
 #[derive(Clone, Copy, Debug)]
 struct QErr {
     median: f64,
@@ -297,19 +292,18 @@ struct QErr {
     bias: f64,
 }
 
-/// The error of `m` against `reference` over the meshes `fit` (indices into
-/// the table), in units of `sigma[mesh][q]`.
-fn errors(m: &[Mesh], reference: &[Mesh], fit: &[usize], sigma: &[[f64; 4]]) -> [QErr; 4] {
+/// The shift of the ensemble means `mean` from `reference` over the meshes
+/// `fit` (indices into the tables), in units of `sigma[mesh][q]`.
+fn errors(
+    mean: &[[f64; 4]],
+    reference: &[[f64; 4]],
+    fit: &[usize],
+    sigma: &[[f64; 4]],
+) -> [QErr; 4] {
     std::array::from_fn(|q| {
         let d: Vec<f64> = fit
             .iter()
-            .map(|&k| {
-                assert_eq!(
-                    (m[k].layer, m[k].bin),
-                    (reference[k].layer, reference[k].bin)
-                );
-                (m[k].q[q] - reference[k].q[q]) / sigma[k][q]
-            })
+            .map(|&k| (mean[k][q] - reference[k][q]) / sigma[k][q])
             .collect();
         let a: Vec<f64> = d.iter().map(|x| x.abs()).collect();
         QErr {
@@ -320,7 +314,7 @@ fn errors(m: &[Mesh], reference: &[Mesh], fit: &[usize], sigma: &[[f64; 4]]) -> 
     })
 }
 
-/// The largest of the four medians: the run's observable error.
+/// The largest of the four medians: the setting's observable error.
 fn worst_median(e: &[QErr; 4]) -> f64 {
     e.iter().map(|x| x.median).fold(f64::NEG_INFINITY, f64::max)
 }
@@ -363,34 +357,114 @@ fn fmt_e(v: f64) -> String {
     }
 }
 
+/// One setting of the sweep (integrator, `Δt/tc`) and its runs, one per seed.
+struct Setting<'a> {
+    scheme: Scheme,
+    ratio: f64,
+    runs: Vec<&'a Run>,
+}
+
+impl Setting<'_> {
+    fn is_reference(&self) -> bool {
+        self.scheme == Scheme::Ab2 && self.ratio == REF_RATIO
+    }
+
+    /// The meshes of every seed, if every seed completed.
+    fn meshes(&self) -> Option<Vec<&Vec<Mesh>>> {
+        self.runs.iter().map(|r| r.meshes.as_ref().ok()).collect()
+    }
+
+    /// Median over the seeds of a per-run time.
+    fn median_of(&self, f: impl Fn(&Run) -> f64) -> f64 {
+        let v: Vec<f64> = self
+            .runs
+            .iter()
+            .map(|r| f(r))
+            .filter(|x| x.is_finite())
+            .collect();
+        if v.is_empty() {
+            f64::NAN
+        } else {
+            median(&v)
+        }
+    }
+
+    fn outcome(&self) -> String {
+        let n = self.runs.len();
+        let not_run = self
+            .runs
+            .iter()
+            .filter(|r| r.meshes.as_ref().err().is_some_and(|m| m == NOT_RUN))
+            .count();
+        let stopped: Vec<&String> = self
+            .runs
+            .iter()
+            .filter_map(|r| r.meshes.as_ref().err())
+            .filter(|m| *m != NOT_RUN)
+            .collect();
+        if let Some(m) = stopped.first() {
+            format!(
+                "numerical-health error in {} of {n} seeds: `{}`",
+                stopped.len(),
+                m.replace('|', "/")
+            )
+        } else if not_run > 0 {
+            format!("**{not_run} of {n} seeds not run** (partial table)")
+        } else if self.is_reference() {
+            format!("completed, {n} seeds (reference)")
+        } else {
+            format!("completed, {n} seeds")
+        }
+    }
+}
+
+/// Per mesh and quantity, the mean over `m`.
+fn ensemble_mean(m: &[&Vec<Mesh>]) -> Vec<[f64; 4]> {
+    (0..m[0].len())
+        .map(|k| {
+            std::array::from_fn(|q| {
+                assert!(m
+                    .iter()
+                    .all(|x| (x[k].layer, x[k].bin) == (m[0][k].layer, m[0][k].bin)));
+                m.iter().map(|x| x[k].q[q]).sum::<f64>() / m.len() as f64
+            })
+        })
+        .collect()
+}
+
 fn report(runs: &[Run], coll: &[(Scheme, f64, f64, f64)], t_end: f64, reference_t_end: f64) {
     let window = [0.6 * t_end, t_end];
-    let find = |s: Scheme, r: f64, seed: u64| {
-        runs.iter()
-            .find(|x| x.scheme == s && x.ratio == r && x.seed == seed)
-            .unwrap()
-    };
-    let reference = find(Scheme::Ab2, REF_RATIO, 1)
-        .meshes
-        .as_ref()
-        .expect("the reference run (AB2, Δt/tc = 0.005) completed");
-    let seeds: Vec<&Vec<Mesh>> = SEEDS
+    let n_seeds = SEEDS.len();
+    // The settings, by integrator and Δt/tc.
+    let mut settings: Vec<Setting> = Vec::new();
+    for scheme in SCHEMES {
+        for r in RATIOS {
+            settings.push(Setting {
+                scheme,
+                ratio: r,
+                runs: runs
+                    .iter()
+                    .filter(|x| x.scheme == scheme && x.ratio == r)
+                    .collect(),
+            });
+        }
+    }
+    let reference_setting = settings.iter().find(|s| s.is_reference()).unwrap();
+    let reference_runs = reference_setting
+        .meshes()
+        .expect("every seed of the reference setting (AB2, Δt/tc = 0.005) completed");
+    let reference = ensemble_mean(&reference_runs);
+    let complete: Vec<(&Setting, Vec<&Vec<Mesh>>)> = settings
         .iter()
-        .map(|&s| {
-            find(Scheme::Ab2, SEED_RATIO, s)
-                .meshes
-                .as_ref()
-                .expect("the seed runs (AB2, Δt/tc = 0.02) completed")
-        })
+        .filter_map(|s| s.meshes().map(|m| (s, m)))
         .collect();
 
-    // The fitted meshes, as `granjet reduce` selects them, over the seed runs
-    // and the reference: layers a and b, ≥ MIN_GRAIN_SAMPLES grain samples,
-    // P > 0, Dxy ≠ 0 and every compared quantity finite.
-    let all: Vec<&Vec<Mesh>> = seeds.iter().copied().chain([reference]).collect();
+    // The fitted meshes, as `granjet reduce` selects them, in every run of
+    // every completed setting: layers a and b, ≥ MIN_GRAIN_SAMPLES grain
+    // samples, P > 0, Dxy ≠ 0 and every compared quantity finite.
     let fit: Vec<usize> = (0..reference.len())
         .filter(|&k| {
-            all.iter().all(|m| {
+            complete.iter().flat_map(|(_, m)| m.iter()).all(|m| {
                 let x = &m[k];
                 x.layer < 2
                     && x.grain_samples >= MIN_GRAIN_SAMPLES
@@ -400,50 +474,56 @@ fn report(runs: &[Run], coll: &[(Scheme, f64, f64, f64)], t_end: f64, reference_
             })
         })
         .collect();
-    let n_seed = seeds.len() as f64;
+    let layers = |l: usize| {
+        fit.iter()
+            .filter(|&&k| reference_runs[0][k].layer == l)
+            .count()
+    };
+    // σ_seed: the seed-to-seed standard deviation, pooled over the completed
+    // settings (each about its own mean, so a systematic shift does not
+    // enter it).
+    let dof = (complete.len() * (n_seeds - 1)) as f64;
     let sigma: Vec<[f64; 4]> = (0..reference.len())
         .map(|k| {
             std::array::from_fn(|q| {
-                let v: Vec<f64> = seeds.iter().map(|m| m[k].q[q]).collect();
-                let mean = v.iter().sum::<f64>() / n_seed;
-                (v.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / (n_seed - 1.0)).sqrt()
+                let ss: f64 = complete
+                    .iter()
+                    .map(|(_, m)| {
+                        let mean = m.iter().map(|x| x[k].q[q]).sum::<f64>() / m.len() as f64;
+                        m.iter().map(|x| (x[k].q[q] - mean).powi(2)).sum::<f64>()
+                    })
+                    .sum();
+                (ss / dof).sqrt()
             })
         })
         .collect();
-    let layers = |l: usize| fit.iter().filter(|&&k| reference[k].layer == l).count();
+    // With no systematic shift, Δ/σ of two independent n-seed means is
+    // N(0, 2/n): the median of |Δ|/σ is then 0.674·√(2/n).
+    let floor = 0.674 * (2.0 / n_seeds as f64).sqrt();
 
-    // Rows: the sweep, then the other seeds.
     struct Row<'a> {
-        run: &'a Run,
-        role: &'static str,
-        coll: Option<(f64, f64)>,
+        setting: &'a Setting<'a>,
+        coll: (f64, f64),
         err: Option<[QErr; 4]>,
     }
-    let mut rows: Vec<Row> = Vec::new();
-    for run in runs {
-        let role = if run.seed != 1 {
-            "seed"
-        } else if run.scheme == Scheme::Ab2 && run.ratio == REF_RATIO {
-            "reference"
-        } else {
-            "sweep"
-        };
-        let c = coll
-            .iter()
-            .find(|c| c.0 == run.scheme && c.1 == run.ratio && run.seed == 1)
-            .map(|c| (c.2, c.3));
-        let err = run
-            .meshes
-            .as_ref()
-            .ok()
-            .map(|m| errors(m, reference, &fit, &sigma));
-        rows.push(Row {
-            run,
-            role,
-            coll: c,
-            err,
-        });
-    }
+    let rows: Vec<Row> = settings
+        .iter()
+        .map(|s| {
+            let c = coll
+                .iter()
+                .find(|c| c.0 == s.scheme && c.1 == s.ratio)
+                .map(|c| (c.2, c.3))
+                .unwrap();
+            let err = s
+                .meshes()
+                .map(|m| errors(&ensemble_mean(&m), &reference, &fit, &sigma));
+            Row {
+                setting: s,
+                coll: c,
+                err,
+            }
+        })
+        .collect();
     let passes = |r: &Row| {
         r.err
             .as_ref()
@@ -451,18 +531,11 @@ fn report(runs: &[Run], coll: &[(Scheme, f64, f64, f64)], t_end: f64, reference_
     };
     // Per integrator: the largest Δt/tc at which it and every smaller one pass.
     let headline = |s: Scheme| -> (Option<f64>, Option<f64>) {
-        let sweep: Vec<&Row> = rows
-            .iter()
-            .filter(|r| {
-                r.run.scheme == s
-                    && r.run.seed == 1
-                    && r.run.meshes.as_ref().err().is_none_or(|m| m != NOT_RUN)
-            })
-            .collect();
+        let sweep: Vec<&Row> = rows.iter().filter(|r| r.setting.scheme == s).collect();
         let mut monotone = None;
         for r in &sweep {
             if passes(r) {
-                monotone = Some(r.run.ratio);
+                monotone = Some(r.setting.ratio);
             } else {
                 break;
             }
@@ -470,69 +543,55 @@ fn report(runs: &[Run], coll: &[(Scheme, f64, f64, f64)], t_end: f64, reference_
         let largest = sweep
             .iter()
             .filter(|r| passes(r))
-            .map(|r| r.run.ratio)
+            .map(|r| r.setting.ratio)
             .next_back();
         (monotone, largest)
     };
-    let seed_rows: Vec<&Row> = rows.iter().filter(|r| r.role == "seed").collect();
-    let seed_floor: Vec<f64> = (0..4)
-        .map(|q| {
-            median(
-                &seed_rows
-                    .iter()
-                    .map(|r| r.err.unwrap()[q].median)
-                    .collect::<Vec<_>>(),
-            )
-        })
-        .collect();
 
-    // CSV.
+    // CSV: one line per run, with its setting's errors.
     let mut csv = String::from(
-        "scheme,dt_over_tc,seed,role,outcome,steps,wall_s,cpu_s,restitution_rel_err_worst,duration_rel_err_worst",
+        "scheme,dt_over_tc,seed,outcome,steps,wall_s,cpu_s,restitution_rel_err_worst,duration_rel_err_worst",
     );
     for (q, _) in QS {
         let _ = write!(csv, ",{q}_median,{q}_max,{q}_bias");
     }
     csv.push_str(",fitted_meshes,all_medians_below_1,message\n");
     for r in &rows {
-        let _ = write!(
-            csv,
-            "{},{},{},{},{},{},{:.2},{:.2}",
-            scheme_name(r.run.scheme),
-            r.run.ratio,
-            r.run.seed,
-            r.role,
-            match &r.run.meshes {
-                Ok(_) => "completed",
-                Err(m) if m == NOT_RUN => NOT_RUN,
-                Err(_) => "numerical-health error",
-            },
-            r.run.steps,
-            r.run.wall,
-            r.run.cpu
-        );
-        match r.coll {
-            Some((e, t)) => {
-                let _ = write!(csv, ",{e:e},{t:e}");
-            }
-            None => csv.push_str(",,"),
-        }
-        for q in 0..4 {
-            match &r.err {
-                Some(e) => {
-                    let _ = write!(csv, ",{},{},{}", e[q].median, e[q].max, e[q].bias);
+        for run in &r.setting.runs {
+            let _ = write!(
+                csv,
+                "{},{},{},{},{},{:.2},{:.2},{:e},{:e}",
+                scheme_name(run.scheme),
+                run.ratio,
+                run.seed,
+                match &run.meshes {
+                    Ok(_) => "completed",
+                    Err(m) if m == NOT_RUN => NOT_RUN,
+                    Err(_) => "numerical-health error",
+                },
+                run.steps,
+                run.wall,
+                run.cpu,
+                r.coll.0,
+                r.coll.1
+            );
+            for q in 0..4 {
+                match &r.err {
+                    Some(e) => {
+                        let _ = write!(csv, ",{},{},{}", e[q].median, e[q].max, e[q].bias);
+                    }
+                    None => csv.push_str(",,,"),
                 }
-                None => csv.push_str(",,,"),
             }
+            let msg = run.meshes.as_ref().err().cloned().unwrap_or_default();
+            let _ = writeln!(
+                csv,
+                ",{},{},\"{}\"",
+                fit.len(),
+                passes(r),
+                msg.replace('"', "'")
+            );
         }
-        let msg = r.run.meshes.as_ref().err().cloned().unwrap_or_default();
-        let _ = writeln!(
-            csv,
-            ",{},{},\"{}\"",
-            fit.len(),
-            passes(r),
-            msg.replace('"', "'")
-        );
     }
     write("results/bench/accuracy.csv", csv.as_bytes());
 
@@ -545,25 +604,31 @@ fn report(runs: &[Run], coll: &[(Scheme, f64, f64, f64)], t_end: f64, reference_
     if missing > 0 {
         let _ = writeln!(
             md,
-            "**Partial table: {missing} of the {} jobs were not run** (marked below); the headline covers the runs made.\n",
+            "**Partial table: {missing} of the {} jobs were not run** (marked below); the headline covers the settings whose seeds all ran.\n",
             runs.len()
         );
     }
     let (ab2_mono, ab2_any) = headline(Scheme::Ab2);
     let (vv_mono, vv_any) = headline(Scheme::VelocityVerlet);
-    let show = |v: Option<f64>| {
-        v.map(|x| x.to_string())
-            .unwrap_or_else(|| "none of the sweep".into())
+    let largest_ratio = RATIOS[RATIOS.len() - 1];
+    let show = |v: Option<f64>| match v {
+        Some(x) if x == largest_ratio => format!("{x}, the largest of the sweep,"),
+        Some(x) => x.to_string(),
+        None => "none of the sweep".into(),
     };
     let _ = writeln!(
         md,
-        "**The largest Δt/tc at which every observable's error stays below the seed spread is {} with AB2 and {} with velocity Verlet** \
-         (criterion: for each of φ, P, Tg and μ*, the median over the {} fitted meshes of |x − x_ref|/σ_seed is below 1, \
-         at that Δt/tc and at every smaller one of the sweep; the sweep's largest Δt/tc is {}).{}\n",
-        show(ab2_mono),
-        show(vv_mono),
+        "**The largest Δt/tc at which every observable's error stays below the seed spread is {}** \
+         (criterion: for each of φ, P, Tg and μ*, the median over the {} fitted meshes of |Δ|/σ_seed is below 1, where Δ is the shift \
+         of the {n_seeds}-seed ensemble mean from the reference's; at that Δt/tc and at every smaller one of the sweep; the sweep's \
+         largest Δt/tc is {}).{}\n",
+        if ab2_mono == vv_mono {
+            format!("{} with both integrators", show(ab2_mono))
+        } else {
+            format!("{} with AB2 and {} with velocity Verlet", show(ab2_mono), show(vv_mono))
+        },
         fit.len(),
-        RATIOS[RATIOS.len() - 1],
+        largest_ratio,
         if ab2_any != ab2_mono || vv_any != vv_mono {
             format!(
                 " Without the condition on the smaller Δt/tc: {} (AB2), {} (velocity Verlet).",
@@ -576,23 +641,17 @@ fn report(runs: &[Run], coll: &[(Scheme, f64, f64, f64)], t_end: f64, reference_
     );
     let _ = writeln!(
         md,
-        "For scale, the same measure for a change of seed alone (seeds {} at AB2, Δt/tc = {SEED_RATIO}, against the same reference) has medians {}: \
-         two independent realizations differ by √2 σ, so a change of Δt that only decorrelates the chaotic flow, \
-         without a systematic shift, is expected there (√2 × 0.674 ≈ 0.95 for Gaussian scatter).\n",
-        SEEDS[1..].iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", "),
-        QS.iter()
-            .zip(&seed_floor)
-            .map(|((_, l), v)| format!("{l} {v:.2}"))
-            .collect::<Vec<_>>()
-            .join(", ")
+        "For scale: with no systematic shift at all, the difference of two independent {n_seeds}-seed means is N(0, 2σ²/{n_seeds}), \
+         so the median of |Δ|/σ_seed is expected at 0.674·√(2/{n_seeds}) = {floor:.2} (the noise floor of this measure, dotted in \
+         the figure). Every setting is compared with the same reference ensemble, whose own mean is off by about σ/√{n_seeds} \
+         per mesh: that part of Δ is common to all the rows, and shows as a bias of the same sign in most of them.\n"
     );
     md.push_str("## Method\n\n");
     let _ = writeln!(
         md,
         "- **Scene**: `campaigns/jobs/reference.toml` unchanged but for the integrator, Δt/tc and seed{}: bi-disperse, frictionless, \
          φ̃0 = 0.9, 8000 jet grains, tc = 0.1, e = 0.75, to t = {t_end}, measurement window {} ≤ t < {} sampled every 0.5 d/u0 \
-         (the job defaults). Δt/tc ∈ {{{}}} with AB2 (`ab2`) and velocity Verlet (`velocity-verlet`), seed 1; \
-         and seeds {} at AB2, Δt/tc = {SEED_RATIO} (seed 1 is the sweep's run).",
+         (the job defaults). Δt/tc ∈ {{{}}} with AB2 (`ab2`) and velocity Verlet (`velocity-verlet`), each with seeds {}.",
         if t_end == reference_t_end {
             String::new()
         } else {
@@ -607,9 +666,10 @@ fn report(runs: &[Run], coll: &[(Scheme, f64, f64, f64)], t_end: f64, reference_
     );
     let _ = writeln!(
         md,
-        "- **Wall time**: the whole job (`run_job`: scene build, stepping, measurement, frames every 10 d/u0, checkpoints every 20 d/u0, \
-         telemetry, joining the products), one job at a time, one thread; in brackets the CPU time (user + system) of the \
-         process over the job, less sensitive to other load. {}",
+        "- **Time**: the whole job (`run_job`: scene build, stepping, measurement, frames every 10 d/u0, checkpoints every 20 d/u0, \
+         telemetry, joining the products), one job at a time on one thread; the CPU time (user + system, all threads of the \
+         process, so the writer thread too) over the job, median over the seeds, and in brackets the median wall time. CPU time \
+         is the measure of cost here: it is far less sensitive than wall time to other load on the machine. {}",
         machine_note()
     );
     md.push_str(
@@ -622,54 +682,49 @@ fn report(runs: &[Run], coll: &[(Scheme, f64, f64, f64)], t_end: f64, reference_
     let _ = writeln!(
         md,
         "- **Mesh observables**: φ, P, Tg and μ* of each mesh over the whole window, as the in-job measurement writes them to \
-         `frames.h5` `/observables/meshes` (what `granjet reduce` reads). Reference: **the AB2 Δt/tc = {REF_RATIO} run (seed 1), one \
-         reference for both integrators**. σ_seed: per mesh and quantity, the standard deviation (n − 1) over the {} seeds at AB2, \
-         Δt/tc = {SEED_RATIO}. Meshes compared: those `granjet reduce` fits, over the seed runs and the reference: layers a and b, \
-         at least {MIN_GRAIN_SAMPLES} grain samples, P > 0, Dxy ≠ 0, all four quantities finite: {} meshes ({} in a, {} in b). \
-         Per quantity: the **median** over these meshes of |x − x_ref|/σ_seed (the criterion), the **max**, and the mean of the \
-         signed (x − x_ref)/σ_seed (**bias**, a systematic shift shows here).",
-        SEEDS.len(),
+         `frames.h5` `/observables/meshes` (what `granjet reduce` reads). Per setting, the mean over its {n_seeds} seeds. \
+         Reference: **the AB2 Δt/tc = {REF_RATIO} ensemble, one reference for both integrators**. σ_seed: per mesh and quantity, \
+         the seed-to-seed standard deviation pooled over the completed settings (each run about its own setting's mean, so a \
+         systematic shift does not enter it; {dof} degrees of freedom). Meshes compared: those `granjet reduce` fits, in every run \
+         of every completed setting: layers a and b, at least {MIN_GRAIN_SAMPLES} grain samples, P > 0, Dxy ≠ 0, all four \
+         quantities finite: {} meshes ({} in a, {} in b). Per quantity: the **median** over these meshes of |Δ|/σ_seed (the \
+         criterion), the **max**, and the mean of the signed Δ/σ_seed (**bias**: a systematic shift shows here).",
         fit.len(),
         layers(0),
         layers(1)
     );
     md.push_str(
-        "- Runs stopped by the numerical-health checks would be listed as such, without numbers.\n\n",
+        "- Runs stopped by the numerical-health checks are listed as such; their setting gets no observable error.\n\n",
     );
     md.push_str("## Table\n\n");
-    md.push_str("Each observable cell: median / max (bias) of (x − x_ref)/σ_seed over the fitted meshes.\n\n");
-    md.push_str("| integrator | Δt/tc | seed | outcome | steps | wall (CPU) | worst ‖Δe/e‖ | worst ‖Δtc/tc‖ |");
+    md.push_str(
+        "Each observable cell: median / max (bias) of Δ/σ_seed over the fitted meshes, Δ the shift of the ensemble mean.\n\n",
+    );
+    md.push_str(
+        "| integrator | Δt/tc | outcome | steps | CPU per job (wall) | worst ‖Δe/e‖ | worst ‖Δtc/tc‖ |",
+    );
     for (_, l) in QS {
         let _ = write!(md, " {l} |");
     }
-    md.push_str(" all medians < 1 |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    md.push_str(" all medians < 1 |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     for r in &rows {
-        let outcome = match &r.run.meshes {
-            Ok(_) if r.role == "reference" => "completed (reference)".to_string(),
-            Ok(_) => "completed".to_string(),
-            Err(m) if m == NOT_RUN => "**not run** (partial table)".to_string(),
-            Err(m) => format!("numerical-health error: `{}`", m.replace('|', "/")),
-        };
+        let s = r.setting;
         let _ = write!(
             md,
-            "| {} | {} | {} | {outcome} | {} | {:.1} s ({:.1} s) | {} | {} |",
-            scheme_label(r.run.scheme),
-            r.run.ratio,
-            r.run.seed,
-            r.run.steps,
-            r.run.wall,
-            r.run.cpu,
-            r.coll
-                .map(|c| format!("{:.3} %", 100.0 * c.0))
-                .unwrap_or_else(|| "(as seed 1)".into()),
-            r.coll
-                .map(|c| format!("{:.4} %", 100.0 * c.1))
-                .unwrap_or_else(|| "(as seed 1)".into()),
+            "| {} | {} | {} | {} | {:.1} s ({:.1} s) | {:.3} % | {:.4} % |",
+            scheme_label(s.scheme),
+            s.ratio,
+            s.outcome(),
+            s.runs[0].steps,
+            s.median_of(|x| x.cpu),
+            s.median_of(|x| x.wall),
+            100.0 * r.coll.0,
+            100.0 * r.coll.1,
         );
         for q in 0..4 {
-            match (&r.err, r.role) {
-                (Some(_), "reference") => md.push_str(" 0 (reference) |"),
-                (Some(e), _) => {
+            match &r.err {
+                Some(_) if s.is_reference() => md.push_str(" 0 (reference) |"),
+                Some(e) => {
                     let _ = write!(
                         md,
                         " {} / {} ({:+.2}) |",
@@ -678,68 +733,59 @@ fn report(runs: &[Run], coll: &[(Scheme, f64, f64, f64)], t_end: f64, reference_
                         e[q].bias
                     );
                 }
-                (None, _) => md.push_str(" — |"),
+                None => md.push_str(" — |"),
             }
         }
         let _ = writeln!(
             md,
             " {} |",
-            match (&r.err, r.role) {
-                (_, "reference") => "—",
-                (Some(_), _) if passes(r) => "yes",
-                (Some(_), _) => "**no**",
-                (None, _) => "—",
+            match &r.err {
+                _ if s.is_reference() => "—",
+                Some(_) if passes(r) => "yes",
+                Some(_) => "**no**",
+                None => "—",
             }
         );
     }
+    let cpu_total: f64 = runs.iter().map(|r| r.cpu).filter(|w| w.is_finite()).sum();
     let _ = write!(
         md,
-        "\nFigure: `accuracy.png` (and `.svg`): wall time against the observable error (the largest of the four medians) and \
-         against the worst restitution error, both integrators, with the Pareto front over all runs. Data: `accuracy.csv`.\n\n\
-         Rerun: `nice -n 10 cargo bench --bench accuracy` (the jobs above took {:.1} min of wall time in total here; \
+        "\nFigure: `accuracy.png` (and `.svg`): CPU time per job against the observable error (the largest of the four medians) and \
+         against the worst restitution error, both integrators, with the Pareto front over all settings. Data: `accuracy.csv` \
+         (one line per run).\n\n\
+         Rerun: `nice -n 10 cargo bench --bench accuracy` (the jobs above took {:.1} min of CPU time in total here; \
          `-- --reuse` reuses the finished runs in `target/accuracy/`).\n",
-        runs.iter()
-            .map(|r| r.wall)
-            .filter(|w| w.is_finite())
-            .sum::<f64>()
-            / 60.0
+        cpu_total / 60.0
     );
     write("results/bench/accuracy.md", md.as_bytes());
 
-    // Figure.
-    let sweep: Vec<&Row> = rows.iter().filter(|r| r.role != "seed").collect();
-    let obs: Vec<(f64, f64)> = sweep
+    // Figure: per setting, the median CPU time against its errors.
+    let cpu: Vec<f64> = rows
         .iter()
-        .map(|r| match (&r.err, r.role) {
-            (Some(e), "sweep") => (r.run.wall, worst_median(e)),
-            _ => (r.run.wall, f64::NAN),
+        .map(|r| r.setting.median_of(|x| x.cpu))
+        .collect();
+    let obs: Vec<(f64, f64)> = rows
+        .iter()
+        .zip(&cpu)
+        .map(|(r, &c)| match &r.err {
+            Some(e) if !r.setting.is_reference() => (c, worst_median(e)),
+            _ => (c, f64::NAN),
         })
         .collect();
-    let rest: Vec<(f64, f64)> = sweep
+    let rest: Vec<(f64, f64)> = rows
         .iter()
-        .map(|r| {
-            let c = r.coll.map(|c| 100.0 * c.0).unwrap_or(f64::NAN);
-            if r.run.meshes.is_ok() {
-                (r.run.wall, c)
-            } else {
-                (f64::NAN, c)
-            }
-        })
+        .zip(&cpu)
+        .map(|(r, &c)| (c, 100.0 * r.coll.0))
         .collect();
-    let walls: Vec<f64> = rows
-        .iter()
-        .map(|r| r.run.wall)
-        .filter(|w| *w > 0.0)
-        .collect();
-    let (wmin, wmax) = (
-        walls.iter().cloned().fold(f64::INFINITY, f64::min) / 1.3,
-        walls.iter().cloned().fold(0.0, f64::max) * 1.3,
+    let finite: Vec<f64> = cpu.iter().cloned().filter(|w| *w > 0.0).collect();
+    let (tmin, tmax) = (
+        finite.iter().cloned().fold(f64::INFINITY, f64::min) / 1.3,
+        finite.iter().cloned().fold(0.0, f64::max) * 1.3,
     );
     let by_scheme = |pts: &[(f64, f64)], s: Scheme| -> Vec<(f64, f64)> {
-        sweep
-            .iter()
+        rows.iter()
             .zip(pts)
-            .filter(|(r, _)| r.run.scheme == s)
+            .filter(|(r, _)| r.setting.scheme == s)
             .map(|(_, p)| *p)
             .collect()
     };
@@ -757,74 +803,63 @@ fn report(runs: &[Run], coll: &[(Scheme, f64, f64, f64)], t_end: f64, reference_
         (Scheme::Ab2, PALETTE[0], Shape::Circle),
         (Scheme::VelocityVerlet, PALETTE[1], Shape::Square),
     ];
-    let mut s1: Vec<Series> = styles
-        .iter()
-        .map(|&(s, color, shape)| {
-            Series::new(
-                format!("{} (Δt/tc 0.1 … 0.005, left to right)", scheme_label(s)),
-                Style::MarkersAndLine { color, shape },
-                by_scheme(&obs, s),
-            )
-        })
-        .collect();
-    s1.push(Series::new(
-        format!(
-            "AB2 {SEED_RATIO}, seeds {} (a new seed only)",
-            SEEDS[1..]
-                .iter()
-                .map(|s| s.to_string())
-                .collect::<Vec<_>>()
-                .join(", ")
-        ),
-        Style::Markers {
-            color: PALETTE[2],
-            shape: Shape::Triangle,
-        },
-        seed_rows
+    let sweeps = |pts: &[(f64, f64)]| -> Vec<Series> {
+        styles
             .iter()
-            .map(|r| (r.run.wall, worst_median(r.err.as_ref().unwrap())))
-            .collect(),
-    ));
-    s1.push(Series::new(
-        "error = seed spread σ_seed",
-        Style::Line {
-            color: Color(120, 120, 120),
-            dashed: true,
-        },
-        vec![(wmin, 1.0), (wmax, 1.0)],
+            .map(|&(s, color, shape)| {
+                Series::new(
+                    format!("{} (Δt/tc 0.1 … 0.005, left to right)", scheme_label(s)),
+                    Style::MarkersAndLine { color, shape },
+                    by_scheme(pts, s),
+                )
+            })
+            .collect()
+    };
+    let level = |label: String, y: f64, gray: u8| {
+        Series::new(
+            label,
+            Style::Line {
+                color: Color(gray, gray, gray),
+                dashed: true,
+            },
+            vec![(tmin, y), (tmax, y)],
+        )
+    };
+    let mut s1 = sweeps(&obs);
+    s1.push(level("shift = seed spread σ_seed".into(), 1.0, 90));
+    s1.push(level(
+        format!("noise floor, no shift ({floor:.2})"),
+        floor,
+        170,
     ));
     s1.push(front(&obs));
     let mut p1 = Panel::new(
-        "Mesh observables (reference: AB2, Δt/tc = 0.005)",
-        "wall time of the job (s)",
-        "largest over φ, P, Tg, μ* of median |x − x_ref|/σ_seed",
+        format!("Mesh observables ({n_seeds}-seed means; reference: AB2, Δt/tc = 0.005)"),
+        "CPU time per job (s)",
+        "max over φ, P, Tg, μ* of median |Δ|/σ_seed",
         Content::Series(s1),
     );
     p1.x_log = true;
-    p1.y_log = true;
-    p1.x_range = Some((wmin, wmax));
-    p1.legend = Some(Corner::LowerLeft);
-
-    let mut s2: Vec<Series> = styles
+    p1.x_range = Some((tmin, tmax));
+    let top = obs
         .iter()
-        .map(|&(s, color, shape)| {
-            Series::new(
-                format!("{} (Δt/tc 0.1 … 0.005, left to right)", scheme_label(s)),
-                Style::MarkersAndLine { color, shape },
-                by_scheme(&rest, s),
-            )
-        })
-        .collect();
+        .map(|p| p.1)
+        .filter(|y| y.is_finite())
+        .fold(1.0, f64::max);
+    p1.y_range = Some((0.0, 1.8 * top));
+    p1.legend = Some(Corner::UpperRight);
+
+    let mut s2 = sweeps(&rest);
     s2.push(front(&rest));
     let mut p2 = Panel::new(
         "Binary collision (phase-scanned worst case)",
-        "wall time of the job (s)",
+        "CPU time per job (s)",
         "worst |Δe/e| (%)",
         Content::Series(s2),
     );
     p2.x_log = true;
     p2.y_log = true;
-    p2.x_range = Some((wmin, wmax));
+    p2.x_range = Some((tmin, tmax));
     p2.legend = Some(Corner::LowerLeft);
 
     let fig = Figure {

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Side-by-side wall time of granjet and LAMMPS on the same scenes.
+# Side-by-side wall and CPU time of granjet and LAMMPS on the same scenes.
 #
 #   REPEATS=3 benches/lammps.sh [JOB.toml ...]
 #
@@ -10,10 +10,11 @@
 # runs granjet (`granjet job`, frames, checkpoints and telemetry at the job's
 # defaults) and LAMMPS (`lmp -in in.granjet`, no dumps) one after the other,
 # REPEATS times, every process and all its threads pinned to one core with
-# `taskset -c $CORE` (default 1). Wall times come from /usr/bin/time.
+# `taskset -c $CORE` (default 1). Wall and CPU (user + system) times come
+# from /usr/bin/time; CPU time is the less noisy one on a shared machine.
 #
 # Prints a table of min/median/max per engine and of the ratio
-# LAMMPS/granjet (per repeat pair), and writes $RESULTS.md and $RESULTS.csv
+# LAMMPS/granjet (per repeat pair, wall and CPU), and writes $RESULTS.md and $RESULTS.csv
 # (default results/bench/lammps). Run directories go to $WORK (default: a
 # new temporary directory, removed at the end unless KEEP=1).
 set -euo pipefail
@@ -44,7 +45,9 @@ mkdir -p "$WORK" "$(dirname "$RESULTS")"
 GRANJET_ABS=$(cd "$(dirname "$GRANJET")" && pwd)/$(basename "$GRANJET")
 
 csv="$WORK/times.csv"
-echo "job,engine,repeat,wall_s,grains_at_end" >"$csv"
+echo "job,engine,repeat,wall_s,cpu_s,grains_at_end" >"$csv"
+# "wall,cpu" from a /usr/bin/time -f '%e %U %S' file.
+times() { tail -n 1 "$1" | awk '{ printf "%s,%.2f", $1, $2 + $3 }'; }
 load_before=$(cut -d' ' -f1-3 /proc/loadavg)
 started=$(date -u +%Y-%m-%dT%H:%M:%SZ)
 
@@ -58,19 +61,19 @@ for job in "$@"; do
         out="$dir/granjet-$r"
         rm -rf "$out"
         echo "[$name $r/$REPEATS] granjet job $job" >&2
-        /usr/bin/time -f %e -o "$dir/time-granjet-$r" \
+        /usr/bin/time -f '%e %U %S' -o "$dir/time-granjet-$r" \
             taskset -c "$CORE" "$GRANJET_ABS" job "$job" --out "$out" >"$dir/granjet-$r.txt" 2>&1 ||
             die "granjet failed on $job: see $dir/granjet-$r.txt"
         left=$(sed -n 's/.* \([0-9][0-9]*\) remain.*/\1/p' "$dir/granjet-$r.txt" | tail -n 1)
-        echo "$name,granjet,$r,$(tail -n 1 "$dir/time-granjet-$r"),${left:-}" >>"$csv"
+        echo "$name,granjet,$r,$(times "$dir/time-granjet-$r"),${left:-}" >>"$csv"
         rm -rf "$out"
         echo "[$name $r/$REPEATS] lmp -in in.granjet" >&2
-        (cd "$dir/lammps" && /usr/bin/time -f %e -o "../time-lammps-$r" \
+        (cd "$dir/lammps" && /usr/bin/time -f '%e %U %S' -o "../time-lammps-$r" \
             taskset -c "$CORE" "$LMP" -in in.granjet -log "log-$r.lammps" -screen none) ||
             die "LAMMPS failed on $job: see $dir/lammps/log-$r.lammps"
         # Atoms at the end: the thermo line just before "Loop time".
         left=$(awk '/^Loop time/ { print prev; exit } { prev = $3 }' "$dir/lammps/log-$r.lammps")
-        echo "$name,lammps,$r,$(tail -n 1 "$dir/time-lammps-$r"),${left:-}" >>"$csv"
+        echo "$name,lammps,$r,$(times "$dir/time-lammps-$r"),${left:-}" >>"$csv"
     done
 done
 load_after=$(cut -d' ' -f1-3 /proc/loadavg)
@@ -85,12 +88,13 @@ def mmm(v):
 print("| job | quantity | min | median | max | runs |")
 print("|---|---|---|---|---|---|")
 for j in jobs:
-    g = {int(r["repeat"]): float(r["wall_s"]) for r in rows if r["job"] == j and r["engine"] == "granjet"}
-    l = {int(r["repeat"]): float(r["wall_s"]) for r in rows if r["job"] == j and r["engine"] == "lammps"}
-    ratio = [l[k] / g[k] for k in sorted(g) if k in l]
-    print(f"| {j} | granjet wall [s] | {mmm(list(g.values()))} | {len(g)} |")
-    print(f"| {j} | LAMMPS wall [s] | {mmm(list(l.values()))} | {len(l)} |")
-    print(f"| {j} | LAMMPS/granjet | {mmm(ratio)} | {len(ratio)} |")
+    for col, what in (("wall_s", "wall"), ("cpu_s", "CPU")):
+        g = {int(r["repeat"]): float(r[col]) for r in rows if r["job"] == j and r["engine"] == "granjet"}
+        l = {int(r["repeat"]): float(r[col]) for r in rows if r["job"] == j and r["engine"] == "lammps"}
+        ratio = [l[k] / g[k] for k in sorted(g) if k in l]
+        print(f"| {j} | granjet {what} [s] | {mmm(list(g.values()))} | {len(g)} |")
+        print(f"| {j} | LAMMPS {what} [s] | {mmm(list(l.values()))} | {len(l)} |")
+        print(f"| {j} | LAMMPS/granjet, {what} | {mmm(ratio)} | {len(ratio)} |")
 EOF
 )
 echo "$table"
@@ -112,7 +116,8 @@ echo "$table"
     echo "cd DIR && taskset -c $CORE lmp -in in.granjet -log LOG -screen none   # no dumps"
     echo '```'
     echo
-    echo "Wall time of the whole process (\`/usr/bin/time -f %e\`); the ratio is taken per repeat pair."
+    echo "Wall time and CPU time (user + system, all threads) of the whole process (\`/usr/bin/time -f '%e %U %S'\`);"
+    echo "the ratios are taken per repeat pair. On one core the two agree unless other work preempts the run."
     echo "Both engines run the same grains, contact law, target springs, time step and number"
     echo "of steps; what differs (integrator, bond dashpots, exits every 100 steps) is listed in"
     echo "the header of the exported \`in.granjet\`."

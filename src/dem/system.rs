@@ -277,16 +277,16 @@ fn contact_sums<T: Tangential>(
     }
 }
 
-/// `for k in 0..n { body }`, with `m` one of four interleaved [`Moved`]
-/// records that are merged at the end, so that the running maximum is no
-/// chain of dependent steps. The maximum of the same numbers in any order
+/// `for k in 0..n { body }`, with `m` one of four interleaved [`Lane`]
+/// records that are merged at the end, so that the running extrema are no
+/// chain of dependent steps. The extremum of the same numbers in any order
 /// is the same number, so the result does not depend on the interleaving.
 /// A macro, not a function taking a closure, so that the body is always
 /// inlined into the loop.
 macro_rules! moved_over {
     ($n:expr, |$k:ident, $m:ident| $body:block) => {{
         let n: usize = $n;
-        let mut lanes = [Moved::default(); 4];
+        let mut lanes = [Lane::EMPTY; 4];
         let mut base = 0;
         while base + 4 <= n {
             for (l, $m) in lanes.iter_mut().enumerate() {
@@ -305,6 +305,91 @@ macro_rules! moved_over {
         a.merge(d);
         a
     }};
+}
+
+/// One lane of an update loop's accumulators. All of them are floating
+/// point, so that the loop body needs neither branches nor moves to integer
+/// registers: `x · 0` is `0` for a finite `x` and NaN otherwise, and a sum
+/// of such terms is NaN exactly when one of them is.
+#[derive(Clone, Copy, Debug)]
+struct Lane {
+    /// Largest squared displacement (non-finite ones are left to `nan`).
+    max_dx2: Real,
+    /// NaN once a squared displacement plus squared speed was not finite.
+    nan: Real,
+    /// Bounding box of the moved positions (NaN coordinates skipped).
+    lo: V2,
+    hi: V2,
+    /// NaN once a moved position may have been not finite.
+    pos_nan: Real,
+}
+
+impl Lane {
+    const EMPTY: Lane = Lane {
+        max_dx2: 0.0,
+        nan: 0.0,
+        lo: V2::new(Real::INFINITY, Real::INFINITY),
+        hi: V2::new(Real::NEG_INFINITY, Real::NEG_INFINITY),
+        pos_nan: 0.0,
+    };
+
+    /// Account for one grain's squared displacement and squared speed.
+    #[inline(always)]
+    fn add(&mut self, dx2: Real, v2: Real) {
+        self.max_dx2 = if dx2 > self.max_dx2 {
+            dx2
+        } else {
+            self.max_dx2
+        };
+        self.nan += (dx2 + v2) * 0.0;
+    }
+
+    /// Account for one more value that must stay finite.
+    #[inline(always)]
+    fn check(&mut self, x: Real) {
+        self.nan += x * 0.0;
+    }
+
+    /// Account for one grain's new position.
+    #[inline(always)]
+    fn place(&mut self, p: V2) {
+        self.lo = V2::new(
+            if p.x < self.lo.x { p.x } else { self.lo.x },
+            if p.y < self.lo.y { p.y } else { self.lo.y },
+        );
+        self.hi = V2::new(
+            if p.x > self.hi.x { p.x } else { self.hi.x },
+            if p.y > self.hi.y { p.y } else { self.hi.y },
+        );
+        self.pos_nan += (p.x + p.y) * 0.0;
+    }
+
+    #[inline(always)]
+    fn merge(&mut self, o: Lane) {
+        self.max_dx2 = if o.max_dx2 > self.max_dx2 {
+            o.max_dx2
+        } else {
+            self.max_dx2
+        };
+        self.nan += o.nan;
+        self.lo = V2::new(self.lo.x.min(o.lo.x), self.lo.y.min(o.lo.y));
+        self.hi = V2::new(self.hi.x.max(o.hi.x), self.hi.y.max(o.hi.y));
+        self.pos_nan += o.pos_nan;
+    }
+
+    /// The record of the loop. Some grain may be outside `keep` when the box
+    /// of the positions is not inside it (the box holds `|y| ≤ Y` for all
+    /// its points when it holds it for both corners), or when a position may
+    /// not be finite (it is in no box).
+    fn moved(self, keep: &ExitBox) -> Moved {
+        let placed = self.lo.x <= self.hi.x;
+        Moved {
+            max_dx2: self.max_dx2,
+            bad: self.nan.is_nan(),
+            outside: self.pos_nan.is_nan()
+                || (placed && !(keep.contains(self.lo) && keep.contains(self.hi))),
+        }
+    }
 }
 
 /// `[lo, hi]` corners of the points' bounding box; NaN corners if a
@@ -339,17 +424,6 @@ struct Moved {
 }
 
 impl Moved {
-    /// Account for one grain's squared displacement and squared speed.
-    #[inline(always)]
-    fn add(&mut self, dx2: Real, v2: Real) {
-        self.max_dx2 = if dx2 > self.max_dx2 {
-            dx2
-        } else {
-            self.max_dx2
-        };
-        self.bad |= !(dx2 + v2).is_finite();
-    }
-
     /// Take in another record.
     #[inline(always)]
     fn merge(&mut self, o: Moved) {
@@ -788,7 +862,9 @@ impl System {
                 self.find_exits(0..k0);
             }
         }
-        m.add(dx.norm2(), self.nlist.cruise.vel.norm2());
+        let mut lane = Lane::EMPTY;
+        lane.add(dx.norm2(), self.nlist.cruise.vel.norm2());
+        m.merge(lane.moved(&ExitBox::EVERYWHERE));
         m
     }
 
@@ -803,7 +879,16 @@ impl System {
         let n = g.len();
         let (pos, vel, acc) = (&mut g.pos[k0..n], &mut g.vel[k0..n], &g.acc[k0..n]);
         let (pv, pa) = (&mut g.prev_vel[k0..n], &mut g.prev_acc[k0..n]);
-        m.merge(moved_over!(pos.len(), |k, m| {
+        // The rotational arrays cut to the same range (empty ones without
+        // friction, where they are never read).
+        let r = if T::ON { k0..n } else { 0..0 };
+        let (angle, omega, alpha) = (
+            &mut g.angle[r.clone()],
+            &mut g.omega[r.clone()],
+            &g.alpha[r.clone()],
+        );
+        let (pw, pal) = (&mut g.prev_omega[r.clone()], &mut g.prev_alpha[r]);
+        let lane = moved_over!(pos.len(), |k, m| {
             let v0 = vel[k];
             let a = acc[k];
             let dx = h * (3.0 * v0 - pv[k]);
@@ -814,22 +899,18 @@ impl System {
             pv[k] = v0;
             pa[k] = a;
             m.add(dx.norm2(), v.norm2());
-            m.outside |= !keep.contains(p);
-        }));
-        if T::ON {
-            let (angle, omega, alpha) = (&mut g.angle[k0..n], &mut g.omega[k0..n], &g.alpha[k0..n]);
-            let (pw, pal) = (&mut g.prev_omega[k0..n], &mut g.prev_alpha[k0..n]);
-            for ((((th, w), &al), pw), pal) in
-                angle.iter_mut().zip(omega).zip(alpha).zip(pw).zip(pal)
-            {
-                let w0 = *w;
-                *th += h * (3.0 * w0 - *pw);
-                *w = w0 + h * (3.0 * al - *pal);
-                *pw = w0;
-                *pal = al;
-                m.bad |= !w.is_finite();
+            m.place(p);
+            if T::ON {
+                let (w0, al) = (omega[k], alpha[k]);
+                angle[k] += h * (3.0 * w0 - pw[k]);
+                let w = w0 + h * (3.0 * al - pal[k]);
+                omega[k] = w;
+                pw[k] = w0;
+                pal[k] = al;
+                m.check(w);
             }
-        }
+        });
+        m.merge(lane.moved(&keep));
         self.after_move(m);
     }
 
@@ -844,15 +925,16 @@ impl System {
         let keep = self.exit_box.unwrap_or(ExitBox::EVERYWHERE);
         let n = g.len();
         let (pos, vel, acc) = (&mut g.pos[k0..n], &mut g.vel[k0..n], &g.acc[k0..n]);
-        m.merge(moved_over!(pos.len(), |k, m| {
+        let lane = moved_over!(pos.len(), |k, m| {
             let v = vel[k] + h * acc[k];
             let dx = dt * v;
             let p = pos[k] + dx;
             vel[k] = v;
             pos[k] = p;
             m.add(dx.norm2(), v.norm2());
-            m.outside |= !keep.contains(p);
-        }));
+            m.place(p);
+        });
+        m.merge(lane.moved(&keep));
         if T::ON {
             let (angle, omega, alpha) = (&mut g.angle[k0..n], &mut g.omega[k0..n], &g.alpha[k0..n]);
             for ((th, w), &al) in angle.iter_mut().zip(omega).zip(alpha) {
@@ -1108,5 +1190,75 @@ impl System {
             }
         }
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dem::rng::Rng;
+
+    /// What the floating-point lanes must report, by the per-grain
+    /// definitions: `bad` when some `dx² + v²` is not finite; `outside` at
+    /// least whenever some position is outside the box, and never when every
+    /// position is finite and inside.
+    #[test]
+    fn lanes_report_what_the_per_grain_tests_find() {
+        let keep = ExitBox {
+            x_min: -10.0,
+            x_max: 10.0,
+            y_abs_max: 5.0,
+        };
+        let mut rng = Rng::new(7);
+        let mut u = || (rng.next_u64() >> 11) as Real / (1u64 << 53) as Real;
+        let specials = [Real::NAN, Real::INFINITY, Real::NEG_INFINITY, 1e200];
+        let (mut saw_bad, mut saw_outside, mut saw_clean) = (false, false, false);
+        for case in 0..2000 {
+            let n = 1 + case % 11;
+            let mut pts: Vec<(V2, Real, Real)> = (0..n)
+                .map(|_| {
+                    let p = V2::new(19.8 * u() - 9.9, 9.8 * u() - 4.9);
+                    (p, 1e-4 * u(), u())
+                })
+                .collect();
+            // Now and then, one grain outside, or one value not finite.
+            let k = case % n;
+            match case % 7 {
+                0 => pts[k].0.x = 10.0 + 1e-12,
+                1 => pts[k].0.y = -5.0 - 1e-12,
+                2 => pts[k].0.x = specials[case % 4],
+                3 => pts[k].1 = specials[case % 4],
+                4 => pts[k].2 = specials[case % 4],
+                _ => {}
+            }
+            let mut lanes = [Lane::EMPTY; 4];
+            for (q, &(p, dx2, v2)) in pts.iter().enumerate() {
+                lanes[q % 4].add(dx2, v2);
+                lanes[q % 4].place(p);
+            }
+            let [mut m, b, c, d] = lanes;
+            m.merge(b);
+            m.merge(c);
+            m.merge(d);
+            let got = m.moved(&keep);
+            let bad = pts.iter().any(|&(_, dx2, v2)| !(dx2 + v2).is_finite());
+            let out = pts.iter().any(|&(p, _, _)| !keep.contains(p));
+            let clean = pts
+                .iter()
+                .all(|&(p, _, _)| keep.contains(p) && p.x.is_finite() && p.y.is_finite());
+            let max = pts
+                .iter()
+                .map(|&(_, dx2, _)| dx2)
+                .filter(|x| !x.is_nan())
+                .fold(0.0, Real::max);
+            assert_eq!(got.bad, bad, "case {case}: {pts:?}");
+            assert!(!out || got.outside, "case {case}: an exit missed: {pts:?}");
+            assert!(!clean || !got.outside, "case {case}: a false exit: {pts:?}");
+            assert_eq!(got.max_dx2.to_bits(), max.to_bits(), "case {case}");
+            saw_bad |= bad;
+            saw_outside |= out;
+            saw_clean |= clean && !bad;
+        }
+        assert!(saw_bad && saw_outside && saw_clean);
     }
 }

@@ -2379,7 +2379,7 @@ fn fig10_tg_series(inp: &Inputs, c: &mut Collector) {
         if disps.len() > 1 {
             label.push_str(&format!("{}, ", g.dispersity));
         }
-        label.push_str(&format!("μp = {}, tc = {}", g.mu_p.0, tc.0));
+        label.push_str(&format!("μp = {}, tc = {}", g.mu_p.0, sig3(tc.0)));
         let same_tc_other_mat = mats.iter().any(|(m, t)| *t == tc && *m != g.material);
         if same_tc_other_mat {
             label.push_str(&format!(", {}", g.material));
