@@ -143,6 +143,16 @@ struct Work {
     /// Bounding box `[lo, hi]` of the cruising block, moved with it; `None`
     /// after a re-ordering, until the next move measures it again.
     cruise_box: Option<[V2; 2]>,
+    /// The block's moves not yet applied to its positions: `count` times
+    /// `pos += dx` each ([`System::catch_up`]).
+    lag: Lag,
+}
+
+/// Moves of the cruising block owed to its positions.
+#[derive(Clone, Copy, Debug, Default)]
+struct Lag {
+    dx: V2,
+    count: u32,
 }
 
 /// Everything a scene gives to make a [`System`].
@@ -532,6 +542,11 @@ impl System {
     }
 
     fn run_with<T: Tangential, const VERLET: bool>(&mut self, n: u64) {
+        self.run_steps::<T, VERLET>(n);
+        self.catch_up();
+    }
+
+    fn run_steps<T: Tangential, const VERLET: bool>(&mut self, n: u64) {
         for _ in 0..n {
             if VERLET {
                 if self.fresh {
@@ -566,6 +581,10 @@ impl System {
     /// Rebuild the pair list if the grains moved too far; delete the grains
     /// that left; resolve indices.
     fn refresh_list<T: Tangential>(&mut self) {
+        if self.nlist.stale() || !self.pending_exit.is_empty() {
+            // Both read or re-order the block's positions.
+            self.catch_up();
+        }
         if self.nlist.stale() {
             self.rebuild::<T>();
         } else if !self.pending_exit.is_empty() {
@@ -845,20 +864,31 @@ impl System {
         if k0 == 0 {
             return m;
         }
-        let block = &mut self.grains.pos[..k0];
-        for p in block.iter_mut() {
-            *p += dx;
+        // The move is owed, not made: every position of the block takes the
+        // same additions in the same order when it is made (`catch_up`), so
+        // the bits are those of moving every step.
+        debug_assert_eq!(k0, self.nlist.cruising());
+        let lag = self.work.lag;
+        let same = (lag.dx.x.to_bits(), lag.dx.y.to_bits()) == (dx.x.to_bits(), dx.y.to_bits());
+        if (lag.count > 0 && !same) || lag.count == u32::MAX {
+            self.catch_up();
         }
+        self.work.lag.dx = dx;
+        self.work.lag.count += 1;
         if let Some(keep) = self.exit_box {
             // Rounding is monotonic, so the smallest of the moved positions is
             // the moved smallest one: the box stays exact as it moves, and the
             // block is inside the exit box when both its corners are.
             let [lo, hi] = match self.work.cruise_box {
                 Some([lo, hi]) => [lo + dx, hi + dx],
-                None => bounding_box(block),
+                None => {
+                    self.catch_up();
+                    bounding_box(&self.grains.pos[..k0])
+                }
             };
             self.work.cruise_box = Some([lo, hi]);
             if !(keep.contains(lo) && keep.contains(hi)) {
+                self.catch_up();
                 self.find_exits(0..k0);
             }
         }
@@ -866,6 +896,32 @@ impl System {
         lane.add(dx.norm2(), self.nlist.cruise.vel.norm2());
         m.merge(lane.moved(&ExitBox::EVERYWHERE));
         m
+    }
+
+    /// Make the block's owed moves ([`Lag`]). Eight grains at a time, so
+    /// that the additions of one grain, each waiting for the last, overlap
+    /// with those of the others and the positions are read and written once.
+    fn catch_up(&mut self) {
+        let Lag { dx, count } = std::mem::take(&mut self.work.lag);
+        if count == 0 {
+            return;
+        }
+        let block = &mut self.grains.pos[..self.nlist.cruising()];
+        let mut chunks = block.chunks_exact_mut(8);
+        for c in &mut chunks {
+            let mut q: [V2; 8] = (*c).try_into().unwrap();
+            for _ in 0..count {
+                for p in &mut q {
+                    *p += dx;
+                }
+            }
+            c.copy_from_slice(&q);
+        }
+        for p in chunks.into_remainder() {
+            for _ in 0..count {
+                *p += dx;
+            }
+        }
     }
 
     fn ab2_update<T: Tangential>(&mut self) {

@@ -178,6 +178,7 @@ impl System {
                 self.step += 1;
             }
         }
+        self.catch_up();
     }
 
     /// Make the per-grain pair and spring indices current.
