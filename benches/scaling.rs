@@ -20,7 +20,10 @@
 //! cargo bench --bench scaling -- --steps 2000  # steps after the impact (default 5000)
 //! ```
 //!
-//! Times are wall-clock, one case at a time; a shared machine distorts them.
+//! Every case runs in calls of 25 steps, as a job runs between its samples.
+//! Times are wall-clock, one case at a time; a shared machine distorts them,
+//! and the host's speed drifts over minutes, so compare ratios of one pass
+//! with care.
 
 use granjet::dem::system::System;
 use granjet::scene::build::Scene;
@@ -170,14 +173,24 @@ fn scene(r_jet: f64) -> System {
 }
 
 /// Run `n` steps one at a time; returns (seconds, active grain-steps, cruising grain-steps).
+/// Steps per `run_on` call: a job runs in such stretches between its samples
+/// (250 steps at the job defaults), and the cruising block's owed moves are
+/// made at the end of each call.
+const CHUNK: u64 = 25;
+
+/// Run `n` steps; (seconds, active grain-steps, cruising grain-steps). The
+/// counts are taken at the start of every chunk, for all its steps.
 fn run(sys: &mut System, n: u64, pool: Option<&rayon::ThreadPool>) -> (f64, f64, f64) {
     let (mut active, mut cruising) = (0.0, 0.0);
     let t = Instant::now();
-    for _ in 0..n {
-        sys.run_on(1, pool);
+    let mut done = 0;
+    while done < n {
+        let k = CHUNK.min(n - done);
         let c = sys.nlist.cruising();
-        cruising += c as f64;
-        active += (sys.grains.len() - c) as f64;
+        cruising += (k as usize * c) as f64;
+        active += (k as usize * (sys.grains.len() - c)) as f64;
+        sys.run_on(k, pool);
+        done += k;
     }
     (t.elapsed().as_secs_f64(), active, cruising)
 }
