@@ -3,7 +3,7 @@
 //! of its binary collisions and of its mesh observables.
 //!
 //! ```sh
-//! nice -n 10 cargo bench --bench accuracy             # all 50 runs (≈ 25 min of one core)
+//! nice -n 10 cargo bench --bench accuracy             # all 50 runs (≈ 17 min of CPU)
 //! nice -n 10 cargo bench --bench accuracy -- --reuse  # reuse finished runs of an earlier call
 //! nice -n 10 cargo bench --bench accuracy -- --t-end 150  # a shorter variant (window 90 ≤ t < 150)
 //! ```
