@@ -317,6 +317,26 @@ macro_rules! moved_over {
     }};
 }
 
+/// The larger of `a` and `b`, as one compare and select; `a` when `b` is NaN.
+#[inline(always)]
+fn larger(a: Real, b: Real) -> Real {
+    if b > a {
+        b
+    } else {
+        a
+    }
+}
+
+/// The smaller of `a` and `b`, as one compare and select; `a` when `b` is NaN.
+#[inline(always)]
+fn smaller(a: Real, b: Real) -> Real {
+    if b < a {
+        b
+    } else {
+        a
+    }
+}
+
 /// One lane of an update loop's accumulators. All of them are floating
 /// point, so that the loop body needs neither branches nor moves to integer
 /// registers: `x · 0` is `0` for a finite `x` and NaN otherwise, and a sum
@@ -346,11 +366,7 @@ impl Lane {
     /// Account for one grain's squared displacement and squared speed.
     #[inline(always)]
     fn add(&mut self, dx2: Real, v2: Real) {
-        self.max_dx2 = if dx2 > self.max_dx2 {
-            dx2
-        } else {
-            self.max_dx2
-        };
+        self.max_dx2 = larger(self.max_dx2, dx2);
         self.nan += (dx2 + v2) * 0.0;
     }
 
@@ -363,27 +379,17 @@ impl Lane {
     /// Account for one grain's new position.
     #[inline(always)]
     fn place(&mut self, p: V2) {
-        self.lo = V2::new(
-            if p.x < self.lo.x { p.x } else { self.lo.x },
-            if p.y < self.lo.y { p.y } else { self.lo.y },
-        );
-        self.hi = V2::new(
-            if p.x > self.hi.x { p.x } else { self.hi.x },
-            if p.y > self.hi.y { p.y } else { self.hi.y },
-        );
+        self.lo = V2::new(smaller(self.lo.x, p.x), smaller(self.lo.y, p.y));
+        self.hi = V2::new(larger(self.hi.x, p.x), larger(self.hi.y, p.y));
         self.pos_nan += (p.x + p.y) * 0.0;
     }
 
     #[inline(always)]
     fn merge(&mut self, o: Lane) {
-        self.max_dx2 = if o.max_dx2 > self.max_dx2 {
-            o.max_dx2
-        } else {
-            self.max_dx2
-        };
+        self.max_dx2 = larger(self.max_dx2, o.max_dx2);
         self.nan += o.nan;
-        self.lo = V2::new(self.lo.x.min(o.lo.x), self.lo.y.min(o.lo.y));
-        self.hi = V2::new(self.hi.x.max(o.hi.x), self.hi.y.max(o.hi.y));
+        self.lo = V2::new(smaller(self.lo.x, o.lo.x), smaller(self.lo.y, o.lo.y));
+        self.hi = V2::new(larger(self.hi.x, o.hi.x), larger(self.hi.y, o.hi.y));
         self.pos_nan += o.pos_nan;
     }
 
@@ -437,11 +443,7 @@ impl Moved {
     /// Take in another record.
     #[inline(always)]
     fn merge(&mut self, o: Moved) {
-        self.max_dx2 = if o.max_dx2 > self.max_dx2 {
-            o.max_dx2
-        } else {
-            self.max_dx2
-        };
+        self.max_dx2 = larger(self.max_dx2, o.max_dx2);
         self.bad |= o.bad;
         self.outside |= o.outside;
     }
@@ -860,9 +862,8 @@ impl System {
     /// Move the cruising grains `0..k0` by the one displacement `dx` they all
     /// take, and record those that left as pending exits.
     fn cruise_move(&mut self, k0: usize, dx: V2) -> Moved {
-        let mut m = Moved::default();
         if k0 == 0 {
-            return m;
+            return Moved::default();
         }
         // The move is owed, not made: every position of the block takes the
         // same additions in the same order when it is made (`catch_up`), so
@@ -894,8 +895,7 @@ impl System {
         }
         let mut lane = Lane::EMPTY;
         lane.add(dx.norm2(), self.nlist.cruise.vel.norm2());
-        m.merge(lane.moved(&ExitBox::EVERYWHERE));
-        m
+        lane.moved(&ExitBox::EVERYWHERE)
     }
 
     /// Make the block's owed moves ([`Lag`]). Eight grains at a time, so
