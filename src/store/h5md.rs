@@ -1273,6 +1273,29 @@ pub fn read_frames(path: &Path, layouts: &[GroupLayout]) -> Result<Vec<Frame>, H
         let vel = read("velocity")?;
         let extras: Vec<Vec<f64>> = l.extra.iter().map(|e| read(e)).collect::<Result<_, _>>()?;
         let n = l.slots;
+        // Every length against the layout before any indexing, so that a
+        // file of another layout (or a damaged one) is an error, not a panic.
+        let count = if gi == 0 { steps.len() } else { frames.len() };
+        let mut lengths = vec![
+            ("position/step", steps.len(), count),
+            ("position/time", times.len(), count),
+            ("id/value", ids.len(), count * n),
+            ("position/value", pos.len(), 2 * count * n),
+            ("velocity/value", vel.len(), 2 * count * n),
+        ];
+        for (e, x) in l.extra.iter().zip(&extras) {
+            lengths.push((e.as_str(), x.len(), count * n));
+        }
+        if let Some((what, got, want)) = lengths.into_iter().find(|&(_, g, w)| g != w) {
+            return Err(H5mdError::Input {
+                path: path.to_path_buf(),
+                message: format!(
+                    "{base}/{what} holds {got} values where {count} frames of {n} slots \
+                     need {want}: the file does not match the layout it is read with (damaged, \
+                     or written for another scene)"
+                ),
+            });
+        }
         if gi == 0 {
             frames = steps
                 .iter()
@@ -1967,6 +1990,37 @@ mod tests {
             .attr_names()
             .unwrap()
             .is_empty());
+    }
+
+    #[test]
+    fn frames_read_with_another_layout_are_an_error_not_a_panic() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("f.h5");
+        write_file(&path, Precision::F64);
+        let back = read_frames(&path, &layouts()).unwrap();
+        assert_eq!(back.len(), 3);
+        assert_eq!(back[2].groups[0].id, vec![10, -1, 12]);
+        // More slots than stored: the id dataset is the first too short.
+        let mut wide = layouts();
+        wide[0].slots = 4;
+        let e = read_frames(&path, &wide).unwrap_err().to_string();
+        assert!(
+            e.contains("particles/jet/id/value holds 9 values where 3 frames of 4 slots need 12"),
+            "{e}"
+        );
+        // Fewer slots: the lengths disagree the other way.
+        let mut narrow = layouts();
+        narrow[1].slots = 1;
+        let e = read_frames(&path, &narrow).unwrap_err().to_string();
+        assert!(
+            e.contains("particles/wall/id/value holds 6 values where 3 frames of 1 slots need 3"),
+            "{e}"
+        );
+        assert!(e.contains(&path.display().to_string()), "{e}");
+        // An extra element stored for one group, asked for as another's: missing, an HDF5 error.
+        let mut extra = layouts();
+        extra[1].extra = vec!["angular_velocity".to_owned()];
+        assert!(read_frames(&path, &extra).is_err());
     }
 
     #[test]
