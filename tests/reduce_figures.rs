@@ -111,6 +111,40 @@ fn run_reduce_figures_end_to_end_and_again_identically() {
     granjet(&["reduce", "c.toml"], d);
     assert_eq!(first, files(&reduce), "reduce is deterministic");
 
+    // A finished job whose frames are damaged in place (same size, one byte
+    // changed near the end) is left out and named, not reduced.
+    let jobs = d.join("results/tiny/jobs");
+    let mut ids: Vec<String> = std::fs::read_dir(&jobs)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    ids.sort();
+    let frames = jobs.join(&ids[0]).join("frames.h5");
+    let mut bytes = std::fs::read(&frames).unwrap();
+    let at = bytes.len() - 100;
+    bytes[at] ^= 0x40;
+    std::fs::write(&frames, &bytes).unwrap();
+    let out = granjet(&["reduce", "c.toml"], d);
+    assert!(out.contains("reduced 3 jobs in 2 cells"), "{out}");
+    assert!(
+        out.contains("left out 1 finished jobs whose products are damaged")
+            && out.contains(&format!(
+                "{0}: results/tiny/jobs/{0}/frames.h5 does not match the SHA-256",
+                ids[0]
+            )),
+        "{out}"
+    );
+    let report = std::fs::read_to_string(reduce.join("REPORT.md")).unwrap();
+    assert!(report.contains(&format!("- `{}`: ", ids[0])), "{report}");
+    // `granjet run` runs it again, and the reduce outputs are those of before.
+    granjet(&["run", "c.toml", "--jobs", "2", "--quiet"], d);
+    granjet(&["reduce", "c.toml"], d);
+    assert_eq!(
+        first,
+        files(&reduce),
+        "the rerun job gives the same products"
+    );
+
     // Figures from the reduce outputs alone: remove the jobs first.
     std::fs::remove_dir_all(d.join("results/tiny/jobs")).unwrap();
     let out = granjet(&["figures", "c.toml"], d);

@@ -32,6 +32,16 @@ pub fn run(a: ReduceArgs) -> granjet::error::Result<()> {
             a.campaign.display()
         );
     }
+    if !r.damaged.is_empty() {
+        println!(
+            "left out {} finished jobs whose products are damaged (`granjet run {}` runs them again):",
+            r.damaged.len(),
+            a.campaign.display()
+        );
+        for (id, why) in &r.damaged {
+            println!("  {id}: {why}");
+        }
+    }
     if let Some(first) = r.files.first() {
         println!(
             "wrote {} files to {}",

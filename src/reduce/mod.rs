@@ -27,6 +27,7 @@ use crate::campaign::file::CampaignJob;
 use crate::campaign::Campaign;
 use crate::dem::jet::Dispersity;
 use crate::engine::campaign::jobs_dir;
+use crate::engine::run::{finished, Finished};
 use crate::error::{Error, Result};
 use crate::math::Real;
 use crate::store::h5md::{read_last_particles, read_table, Table};
@@ -199,6 +200,9 @@ pub struct ReduceReport {
     pub jobs: usize,
     /// Jobs of the campaign not finished (skipped).
     pub missing: Vec<String>,
+    /// Finished jobs whose products do not match the sizes and SHA-256 their
+    /// `DONE` recorded (skipped): id and what is wrong.
+    pub damaged: Vec<(String, String)>,
     /// Scene cells.
     pub cells: usize,
     /// Fits made (successful, failed).
@@ -707,9 +711,26 @@ pub fn reduce(c: &Campaign, results: &Path) -> Result<ReduceReport> {
         let (tc, e) = jobs[0].1.spec.material().tc_e();
         for (seed, j) in jobs {
             let dir = root.join(&j.id);
-            if !dir.join("DONE").exists() {
-                report.missing.push(j.id.clone());
-                continue;
+            // Every product against its SHA-256: a damaged job must not
+            // enter the ensemble looking finished.
+            match finished(&dir, &j.id, true) {
+                Finished::Intact => {}
+                Finished::No => {
+                    report.missing.push(j.id.clone());
+                    continue;
+                }
+                Finished::Damaged(why) => {
+                    report.damaged.push((j.id.clone(), why));
+                    continue;
+                }
+                Finished::OtherJob(other) => {
+                    let why = format!(
+                        "its DONE is of job {}",
+                        other.as_deref().unwrap_or("(unreadable id)")
+                    );
+                    report.damaged.push((j.id.clone(), why));
+                    continue;
+                }
             }
             let interval = j.spec.measure.clone().unwrap_or_default().interval;
             data.push(load_job(&dir, seed, interval)?);
@@ -723,9 +744,16 @@ pub fn reduce(c: &Campaign, results: &Path) -> Result<ReduceReport> {
             &c.path,
             None,
             format!(
-                "no finished job of campaign {} under {}; run `granjet run {}` first",
+                "no finished job of campaign {} under {}{}; run `granjet run {}` first",
                 c.name,
                 root.display(),
+                match report.damaged.first() {
+                    Some((id, why)) => format!(
+                        " with intact products ({} damaged, e.g. {id}: {why})",
+                        report.damaged.len()
+                    ),
+                    None => String::new(),
+                },
                 c.path.display()
             ),
         ));
@@ -776,7 +804,7 @@ pub fn reduce(c: &Campaign, results: &Path) -> Result<ReduceReport> {
         ("snapshot.json", sm),
         (
             "REPORT.md",
-            report::markdown(c, &cells, &fits, &report.missing) + &bursts_md,
+            report::markdown(c, &cells, &fits, &report.missing, &report.damaged) + &bursts_md,
         ),
     ];
     for (name, text) in files {

@@ -61,6 +61,7 @@ pub fn markdown(
     cells: &[CellEnsemble],
     fits: &[FitRow],
     missing: &[String],
+    damaged: &[(String, String)],
 ) -> String {
     let mut s = String::new();
     let jobs: usize = cells.iter().map(|c| c.seeds.len()).sum();
@@ -78,6 +79,17 @@ pub fn markdown(
             missing.len(),
             missing.join(", ")
         );
+    }
+    if !damaged.is_empty() {
+        let _ = writeln!(
+            s,
+            "\n{} finished jobs have damaged products and were left out (`granjet run` runs \
+             them again):",
+            damaged.len()
+        );
+        for (id, why) in damaged {
+            let _ = writeln!(s, "- `{id}`: {why}");
+        }
     }
     let _ = writeln!(
         s,
