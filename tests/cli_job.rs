@@ -3,6 +3,7 @@
 
 mod common;
 
+use granjet::engine::job::PARALLEL_MIN_ACTIVE_VAR;
 use std::path::Path;
 use std::process::Command;
 
@@ -239,7 +240,8 @@ fn growing_energy_stops_a_dissipative_job() {
 fn threads_give_identical_products() {
     // A frictional variant of the small jet, on one and on two threads, and
     // with a wall-clock checkpoint after every chunk of steps (they must leave
-    // no trace in the products).
+    // no trace in the products). The threads take every step however few
+    // grains are active (a job of its own size would run serially).
     let dir = tempfile::tempdir().unwrap();
     let job = dir.path().join("fric.toml");
     std::fs::write(&job, SMALL.replace("e = 0.75", "e = 0.75\nmu_p = 0.4")).unwrap();
@@ -256,11 +258,31 @@ fn threads_give_identical_products() {
             .arg("--checkpoint-seconds")
             .arg(wall)
             .arg("--quiet")
+            .env(PARALLEL_MIN_ACTIVE_VAR, "0")
             .output()
             .unwrap();
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         outs.push(out);
     }
+    // A value that is not a number of grains is refused before anything runs.
+    let out = dir.path().join("refused");
+    let o = granjet()
+        .arg("job")
+        .arg(&job)
+        .arg("--out")
+        .arg(&out)
+        .args(["--threads", "2", "--quiet"])
+        .env(PARALLEL_MIN_ACTIVE_VAR, "lots")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(
+        err.contains("GRANJET_PARALLEL_MIN_ACTIVE = `lots` is not a whole number")
+            && err.contains("unset it"),
+        "{err}"
+    );
+    assert!(!out.join("frames.h5").exists(), "nothing run");
     let log = std::fs::read_to_string(outs[2].join("log.txt")).unwrap();
     assert!(
         log.matches("(wall clock or signal)").count() > 10,

@@ -14,8 +14,9 @@ pub struct JobArgs {
     /// No progress bar or summary.
     #[arg(long, short)]
     quiet: bool,
-    /// Threads for the job's steps; the products are bit-identical for any
-    /// number.
+    /// Threads for the job's steps, used while at least 100 000 grains are
+    /// active (fewer run faster on one; GRANJET_PARALLEL_MIN_ACTIVE sets
+    /// the number); the products are bit-identical for any number.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..))]
     threads: u16,
     /// Also checkpoint after this many wall-clock seconds (besides every

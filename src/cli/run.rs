@@ -15,7 +15,9 @@ pub struct RunArgs {
     #[arg(long, default_value_t = 1)]
     jobs: usize,
     /// Threads for each job's steps (`--jobs N --threads T` uses N × T
-    /// threads in all); the products are bit-identical for any number.
+    /// threads in all), used while at least 100 000 grains are active
+    /// (GRANJET_PARALLEL_MIN_ACTIVE sets the number); the products are
+    /// bit-identical for any number.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..))]
     threads: u16,
     /// Also checkpoint after this many wall-clock seconds (besides every

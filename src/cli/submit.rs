@@ -25,7 +25,8 @@ pub struct SubmitArgs {
     /// Time limit of each task, as sbatch takes it (e.g. 2:00:00 or 1-00:00:00).
     #[arg(long)]
     time: Option<String>,
-    /// CPUs per task; each job runs on this many threads.
+    /// CPUs per task; each job runs on this many threads (while at least
+    /// 100 000 grains are active, as with `granjet run --threads`).
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..))]
     cpus_per_task: u16,
     /// Memory per task, as sbatch takes it (e.g. 2G).
@@ -183,7 +184,7 @@ pub struct TaskArgs {
     /// Array index; default: SLURM_ARRAY_TASK_ID.
     #[arg(long)]
     index: Option<usize>,
-    /// Threads for each job's steps.
+    /// Threads for each job's steps (as `granjet run --threads`).
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..))]
     threads: u16,
     /// Also checkpoint after this many wall-clock seconds; 0 turns it off.

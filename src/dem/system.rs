@@ -534,6 +534,12 @@ impl System {
         self.work.no_skip = false;
     }
 
+    /// Grains that take part in the force evaluation and the general update
+    /// (all but the cruising block).
+    pub fn active_grains(&self) -> usize {
+        self.grains.len() - self.first_active()
+    }
+
     /// First grain of the active part: `0..k` cruise (none when the shortcut is off).
     fn first_active(&self) -> usize {
         if self.work.no_skip {

@@ -48,6 +48,10 @@ pub fn run_campaign(
     checkpoint_every: Option<std::time::Duration>,
 ) -> Result<RunSummary> {
     let root = jobs_dir(results, c);
+    if threads > 1 {
+        // Refused before anything is written, not once per job.
+        crate::engine::job::parallel_min_active()?;
+    }
     std::fs::create_dir_all(&root).map_err(Error::io(&root))?;
     let stop = crate::engine::signals::install();
     let pool = rayon::ThreadPoolBuilder::new()

@@ -89,9 +89,10 @@ pub struct RunContext<'a> {
     pub stop: &'a AtomicBool,
     /// Report progress lines.
     pub progress: &'a (dyn Fn(&str, u64, u64) + Sync),
-    /// Threads the job's steps run on (`None`: serially). The products are
-    /// bit-identical whatever the pool; it is not part of any product.
-    pub pool: Option<&'a rayon::ThreadPool>,
+    /// Threads the job's steps run on (`None`: serially), while enough grains
+    /// are active. The products are bit-identical whatever the pool; it is
+    /// not part of any product.
+    pub pool: Option<&'a crate::engine::job::JobPool>,
     /// Also write a checkpoint when this much wall-clock time passed since the
     /// last one (`None`: only at the scheduled steps). Like a checkpoint on a
     /// signal, it leaves no trace in the products.
@@ -644,7 +645,7 @@ fn run_job_dir(spec: &JobSpec, scene: &Scene, ctx: &RunContext) -> Result<Outcom
         }
         let n = target - sys.step;
         st.grain_steps += n * sys.grains.len() as u64;
-        sys.run_on(n, ctx.pool);
+        sys.run_on(n, crate::engine::job::JobPool::for_system(ctx.pool, sys));
         if let Err(e) = health(
             spec,
             sys,
