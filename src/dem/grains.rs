@@ -49,15 +49,15 @@ pub struct Grains {
     pub prev_vel: Vec<V2>,
     /// AB2 history: `a(n−1)`.
     pub prev_acc: Vec<V2>,
-    /// Rotation angle.
+    /// Rotation angle (empty without friction: [`Grains::drop_rotation`]).
     pub angle: Vec<Real>,
-    /// Angular velocity `ω` (z component).
+    /// Angular velocity `ω` (z component); kept in every scene (frames store it).
     pub omega: Vec<Real>,
-    /// Angular acceleration of the current step.
+    /// Angular acceleration of the current step (empty without friction).
     pub alpha: Vec<Real>,
-    /// AB2 history: `ω(n−1)`.
+    /// AB2 history: `ω(n−1)` (empty without friction).
     pub prev_omega: Vec<Real>,
-    /// AB2 history: `α(n−1)`.
+    /// AB2 history: `α(n−1)` (empty without friction).
     pub prev_alpha: Vec<Real>,
     /// Constant body force per grain (empty when the scene has none).
     pub body_force: Vec<V2>,
@@ -141,6 +141,35 @@ impl Grains {
             g.plane_xi = vec![0.0; n];
         }
         g
+    }
+
+    /// Drop the arrays only rotation needs (`angle`, `alpha`, `prev_omega`,
+    /// `prev_alpha`; `omega` stays, as frames store it): a frictionless
+    /// scene never reads or writes them, and they are 32 of its bytes per
+    /// grain. Re-ordering skips empty arrays.
+    pub fn drop_rotation(&mut self) {
+        for v in [
+            &mut self.angle,
+            &mut self.alpha,
+            &mut self.prev_omega,
+            &mut self.prev_alpha,
+        ] {
+            *v = Vec::new();
+        }
+    }
+
+    /// Make the arrays [`Grains::drop_rotation`] dropped again, as
+    /// [`Grains::from_inits`] makes them (`ω(n−1) = ω`, the rest zero): the
+    /// values they would hold had the frictionless steps kept them, since
+    /// those leave `ω` unchanged.
+    pub fn restore_rotation(&mut self) {
+        let n = self.len();
+        if self.angle.len() != n {
+            self.angle = vec![0.0; n];
+            self.alpha = vec![0.0; n];
+            self.prev_omega = self.omega.clone();
+            self.prev_alpha = vec![0.0; n];
+        }
     }
 
     /// Re-order every array by `order` (new index `k` takes old index `order[k]`);

@@ -452,8 +452,12 @@ impl Moved {
 impl System {
     /// A fresh system at step 0.
     pub fn new(init: SystemInit) -> Self {
+        let mut grains = init.grains;
+        if !init.material.is_frictional() {
+            grains.drop_rotation();
+        }
         System {
-            grains: init.grains,
+            grains,
             material: init.material,
             dt: init.dt,
             t0: init.t0,
@@ -518,6 +522,7 @@ impl System {
     /// full path that a frictionless scene's shortcut must reproduce bit for
     /// bit at `μp = 0` (for tests and benchmarks).
     pub fn run_full_path(&mut self, n: u64) {
+        self.grains.restore_rotation();
         match self.scheme {
             Scheme::Ab2 => self.run_with::<Coulomb, false>(n),
             Scheme::VelocityVerlet => self.run_with::<Coulomb, true>(n),
@@ -1107,8 +1112,9 @@ impl System {
                 f += fk;
                 tq += g.pos[k].cross(fk);
             }
-            if g.inv_inertia[k] > 0.0 {
-                tq += g.alpha[k] / g.inv_inertia[k];
+            // No `alpha` without friction: no torque either.
+            if let (true, Some(&al)) = (g.inv_inertia[k] > 0.0, g.alpha.get(k)) {
+                tq += al / g.inv_inertia[k];
             }
         }
         (f, tq)
