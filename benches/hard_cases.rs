@@ -575,9 +575,9 @@ fn granjet_cli(args: &[&str]) {
     assert!(s.success(), "granjet {args:?} failed");
 }
 
-/// Further seeds of the softest μp = 1 run (tc = 0.1) of the burst campaign,
-/// beside its first seed: whether a burst shows in any of them.
-const BURST_EXTRA_SEEDS: [(&str, &[u64]); 1] = [("tc0p1", &[2, 3])];
+/// Further seeds of the two softest μp = 1 runs (tc = 0.2, 0.1) of the burst
+/// campaign, beside their first seed: whether a burst shows in any of them.
+const BURST_EXTRA_SEEDS: [(&str, &[u64]); 2] = [("tc0p2", &[2, 3]), ("tc0p1", &[2, 3])];
 
 fn bursts() {
     use granjet::campaign::file::Campaign;
@@ -592,7 +592,7 @@ fn bursts() {
     let head: Vec<&str> = lines.next().unwrap().split(',').collect();
     let col = |n: &str| head.iter().position(|h| *h == n).unwrap();
     let mut md = format!(
-        "# Burst-like flows: μp = 1.0 at four stiffnesses and the printed material, and the frictionless case\n\n\
+        "# Burst-like flows: μp = 1.0 at five stiffnesses and the printed material, and the frictionless case\n\n\
          `campaigns/bursts.toml`: bi-disperse, φ̃0 = 0.9, 8000 grains, one seed, to t = 150, \
          Δt = 0.02 tc; e = 0.75, but for the source's printed μp = 1 material (kn = 796, ηn = 10.15: \
          tc = 0.0814, e = 0.44). `Tg(t)` of the (a)-layer bin −Δy < y ≤ 0 (30–40 grains), sampled \
@@ -698,7 +698,7 @@ fn bursts() {
     }
     let _ = writeln!(
         md,
-        "\nFurther seeds of the μp = 1 run at tc = 0.1, the same scene and rule \
+        "\nFurther seeds of the two softest μp = 1 runs (tc = 0.2 and 0.1), the same scene and rule \
          (`BURST_EXTRA_SEEDS`; work files under `target/hard-cases/bursts-seeds/`, not reduced):\n\n\
          | μp | material | tc | seed | samples | median Tg (u0²) | σ of ln Tg | 3× in σ | max excess (σ) | bursts |\n|---|---|---|---|---|---|---|---|---|---|\n{extra}"
     );

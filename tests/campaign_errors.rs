@@ -272,5 +272,5 @@ fn shipped_campaigns_expand() {
     assert_eq!(n("paper.toml"), 490);
     assert_eq!(n("paper-frictionless-bi.toml"), 70);
     assert_eq!(n("smoke.toml"), 8);
-    assert_eq!(n("bursts.toml"), 6);
+    assert_eq!(n("bursts.toml"), 7);
 }
