@@ -649,7 +649,7 @@ fn bursts() {
             &mut md,
             f[col("mu_p")],
             f[col("material")],
-            &format!("{tc}"),
+            &format!("{tc:.4}"),
             f[col("seed")],
             &b,
             n,

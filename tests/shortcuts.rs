@@ -28,6 +28,15 @@ fn frictionless_shortcut_equals_the_full_law_at_zero_friction() {
     // impact (t ≈ 0 to 12), every position and velocity must agree exactly.
     for scheme in ["ab2", "velocity-verlet"] {
         let mut fast = small_jet(scheme).system;
+        // Without friction the arrays only rotation needs are not kept.
+        let g = &fast.grains;
+        assert!(
+            g.angle.is_empty()
+                && g.alpha.is_empty()
+                && g.prev_omega.is_empty()
+                && g.prev_alpha.is_empty()
+        );
+        assert_eq!(g.omega.len(), g.len(), "frames store ω");
         let mut full = fast.clone();
         fast.run(6000);
         full.run_full_path(6000);
