@@ -98,11 +98,27 @@ impl Grains {
     }
 
     /// Build the arrays from initial states; ids are `0..n` in the given order.
-    /// `body_forces` and `plane` decide whether the optional arrays exist.
+    /// `body_forces` and `plane` decide whether the optional arrays exist;
+    /// the four only rotation needs are left to [`Grains::restore_rotation`]
+    /// (which [`crate::dem::system::System::new`] calls for a frictional
+    /// scene). Every array is allocated at its final length at once.
     pub fn from_inits(inits: &[GrainInit], plane: bool) -> Self {
         let n = inits.len();
         let any_body = inits.iter().any(|g| g.body_force != V2::ZERO);
-        let mut g = Grains::default();
+        let mut g = Grains {
+            id: Vec::with_capacity(n),
+            kind: Vec::with_capacity(n),
+            species: Vec::with_capacity(n),
+            radius: Vec::with_capacity(n),
+            mass: Vec::with_capacity(n),
+            inv_mass: Vec::with_capacity(n),
+            inv_inertia: Vec::with_capacity(n),
+            pos: Vec::with_capacity(n),
+            vel: Vec::with_capacity(n),
+            omega: Vec::with_capacity(n),
+            body_force: Vec::with_capacity(if any_body { n } else { 0 }),
+            ..Grains::default()
+        };
         for (k, s) in inits.iter().enumerate() {
             let r = 0.5 * s.diameter;
             let fixed = s.kind == Kind::Fixed;
@@ -133,10 +149,6 @@ impl Grains {
         g.acc = vec![V2::ZERO; n];
         g.prev_vel = g.vel.clone();
         g.prev_acc = vec![V2::ZERO; n];
-        g.angle = vec![0.0; n];
-        g.alpha = vec![0.0; n];
-        g.prev_omega = g.omega.clone();
-        g.prev_alpha = vec![0.0; n];
         if plane {
             g.plane_xi = vec![0.0; n];
         }
@@ -158,10 +170,10 @@ impl Grains {
         }
     }
 
-    /// Make the arrays [`Grains::drop_rotation`] dropped again, as
-    /// [`Grains::from_inits`] makes them (`ω(n−1) = ω`, the rest zero): the
-    /// values they would hold had the frictionless steps kept them, since
-    /// those leave `ω` unchanged.
+    /// Make the arrays only rotation needs, when they are missing, as for
+    /// a fresh state (`ω(n−1) = ω`, the rest zero). After frictionless
+    /// steps these are the values the arrays would hold had they been kept,
+    /// since those steps leave `ω` unchanged.
     pub fn restore_rotation(&mut self) {
         let n = self.len();
         if self.angle.len() != n {

@@ -453,7 +453,9 @@ impl System {
     /// A fresh system at step 0.
     pub fn new(init: SystemInit) -> Self {
         let mut grains = init.grains;
-        if !init.material.is_frictional() {
+        if init.material.is_frictional() {
+            grains.restore_rotation();
+        } else {
             grains.drop_rotation();
         }
         System {

@@ -131,6 +131,7 @@ impl Scene {
         })
         .collect();
         let grains = Grains::from_inits(&inits, plane.is_some());
+        drop(inits);
         let mut system = System::new(SystemInit {
             grains,
             material,
