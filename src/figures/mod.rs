@@ -2418,10 +2418,23 @@ fn fig10_with_bursts(
     label_of: &dyn Fn(&Group, F, F, F) -> String,
     c: &mut Collector,
 ) {
-    let keys: Vec<RunKey> = pick
+    let mut keys: Vec<RunKey> = pick
         .iter()
         .map(|((g, tc), (phi0, seed))| (g.clone(), *tc, *phi0, *seed))
         .collect();
+    // Soft to hard within each dispersity and μp, the order a reader
+    // compares them in (not the materials' names).
+    keys.sort_by(|a, b| {
+        let rank = |k: &RunKey| {
+            (
+                k.0.dispersity.clone(),
+                k.0.mu_p,
+                std::cmp::Reverse(k.1),
+                k.0.material.clone(),
+            )
+        };
+        rank(a).cmp(&rank(b))
+    });
     // Common ranges: all of t, whole decades of the positive Tg.
     let (mut xs, mut ys) = (Span::empty(), Span::empty());
     for k in &keys {
