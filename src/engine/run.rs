@@ -223,6 +223,21 @@ pub enum Finished {
     OtherJob(Option<String>),
 }
 
+impl Finished {
+    /// Why a finished job cannot be used as it is (damaged products, or a
+    /// `DONE` of another job); `None` when it is not finished or intact.
+    pub fn problem(self) -> Option<String> {
+        match self {
+            Finished::Damaged(p) => Some(p),
+            Finished::OtherJob(id) => Some(format!(
+                "DONE belongs to job {}",
+                id.as_deref().unwrap_or("(unreadable id)")
+            )),
+            Finished::No | Finished::Intact => None,
+        }
+    }
+}
+
 /// Check the `DONE` of the job directory `dir` (of job `id`) against its
 /// products: their sizes always, their SHA-256 too when `hash` is set (what
 /// `granjet run` does before it skips a job; `granjet status` only with

@@ -75,10 +75,7 @@ pub fn status(c: &Campaign, results: &Path, verify: bool) -> (Vec<JobStatus>, Op
             let state = if let Some(done) = match finished(&dir, &j.id, verify) {
                 Finished::No => None,
                 Finished::Intact => Some(JobState::Done),
-                Finished::Damaged(problem) => Some(JobState::Damaged { problem }),
-                Finished::OtherJob(id) => Some(JobState::Damaged {
-                    problem: format!("DONE belongs to job {}", id.unwrap_or_default()),
-                }),
+                f => f.problem().map(|problem| JobState::Damaged { problem }),
             } {
                 done
             } else if let Some(h) = lock {

@@ -719,16 +719,10 @@ pub fn reduce(c: &Campaign, results: &Path) -> Result<ReduceReport> {
                     report.missing.push(j.id.clone());
                     continue;
                 }
-                Finished::Damaged(why) => {
-                    report.damaged.push((j.id.clone(), why));
-                    continue;
-                }
-                Finished::OtherJob(other) => {
-                    let why = format!(
-                        "its DONE is of job {}",
-                        other.as_deref().unwrap_or("(unreadable id)")
-                    );
-                    report.damaged.push((j.id.clone(), why));
+                f => {
+                    report
+                        .damaged
+                        .extend(f.problem().map(|why| (j.id.clone(), why)));
                     continue;
                 }
             }

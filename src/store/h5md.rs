@@ -2000,23 +2000,26 @@ mod tests {
         let back = read_frames(&path, &layouts()).unwrap();
         assert_eq!(back.len(), 3);
         assert_eq!(back[2].groups[0].id, vec![10, -1, 12]);
+        // The error of reading with group `g` given `slots` slots.
+        let refused = |g: usize, slots: usize, want: &str| {
+            let mut l = layouts();
+            l[g].slots = slots;
+            let e = read_frames(&path, &l).unwrap_err().to_string();
+            assert!(e.contains(want), "{e}");
+            assert!(e.contains(&path.display().to_string()), "{e}");
+        };
         // More slots than stored: the id dataset is the first too short.
-        let mut wide = layouts();
-        wide[0].slots = 4;
-        let e = read_frames(&path, &wide).unwrap_err().to_string();
-        assert!(
-            e.contains("particles/jet/id/value holds 9 values where 3 frames of 4 slots need 12"),
-            "{e}"
+        refused(
+            0,
+            4,
+            "particles/jet/id/value holds 9 values where 3 frames of 4 slots need 12",
         );
         // Fewer slots: the lengths disagree the other way.
-        let mut narrow = layouts();
-        narrow[1].slots = 1;
-        let e = read_frames(&path, &narrow).unwrap_err().to_string();
-        assert!(
-            e.contains("particles/wall/id/value holds 6 values where 3 frames of 1 slots need 3"),
-            "{e}"
+        refused(
+            1,
+            1,
+            "particles/wall/id/value holds 6 values where 3 frames of 1 slots need 3",
         );
-        assert!(e.contains(&path.display().to_string()), "{e}");
         // An extra element stored for one group, asked for as another's: missing, an HDF5 error.
         let mut extra = layouts();
         extra[1].extra = vec!["angular_velocity".to_owned()];
