@@ -304,7 +304,8 @@ fn format_err(path: &Path, message: String) -> TelemetryError {
 /// Writes one telemetry segment file.
 ///
 /// Dropping a writer without [`finish`](Self::finish) still finishes the file (the same
-/// bytes), but ignores errors and does not fsync.
+/// bytes), but ignores errors and does not fsync. After a failed write the writer takes
+/// no more data, and `finish` returns an error.
 pub struct TelemetryWriter {
     path: PathBuf,
     /// `Some` until the file is finished.
@@ -331,13 +332,18 @@ impl TelemetryWriter {
             .create(BufWriter::new(file))
             .map_err(mcap_err(path))?;
         let mut channels = [0u16; 4];
-        for (spec, channel) in TOPICS.iter().zip(&mut channels) {
-            let schema = writer
-                .add_schema(spec.schema_name, SCHEMA_ENCODING, spec.schema.as_bytes())
-                .map_err(mcap_err(path))?;
-            *channel = writer
-                .add_channel(schema, spec.topic, MESSAGE_ENCODING, &BTreeMap::new())
-                .map_err(mcap_err(path))?;
+        let mut register = || -> Result<(), McapError> {
+            for (spec, channel) in TOPICS.iter().zip(&mut channels) {
+                let schema =
+                    writer.add_schema(spec.schema_name, SCHEMA_ENCODING, spec.schema.as_bytes())?;
+                *channel =
+                    writer.add_channel(schema, spec.topic, MESSAGE_ENCODING, &BTreeMap::new())?;
+            }
+            Ok(())
+        };
+        if let Err(e) = register() {
+            abandon(writer);
+            return Err(mcap_err(path)(e));
         }
         Ok(Self {
             path: path.to_path_buf(),
@@ -393,16 +399,19 @@ impl TelemetryWriter {
         let writer = self
             .writer
             .as_mut()
-            .expect("the writer is present until finish");
+            .ok_or_else(|| failed_before(&self.path))?;
         let header = MessageHeader {
             channel_id: self.channels[k],
             sequence: self.sequence[k],
             log_time,
             publish_time,
         };
-        writer
-            .write_to_known_channel(&header, data)
-            .map_err(mcap_err(&self.path))?;
+        if let Err(e) = writer.write_to_known_channel(&header, data) {
+            if let Some(w) = self.writer.take() {
+                abandon(w);
+            }
+            return Err(mcap_err(&self.path)(e));
+        }
         self.sequence[k] = self.sequence[k].wrapping_add(1);
         Ok(())
     }
@@ -412,7 +421,7 @@ impl TelemetryWriter {
         let writer = self
             .writer
             .take()
-            .expect("the writer is present until finish");
+            .ok_or_else(|| failed_before(&self.path))?;
         let file = complete(&self.path, writer)?;
         file.sync_all().map_err(io_err(&self.path))
     }
@@ -426,10 +435,30 @@ impl Drop for TelemetryWriter {
     }
 }
 
+/// Give up a writer an MCAP call failed on. After an I/O error in the middle
+/// of a chunk the crate may have taken the stream out of it, and finishing
+/// it again (as its `Drop` does) then panics inside the crate; so it is
+/// forgotten, not dropped. Its file stays open until the process ends (one
+/// descriptor per failed segment, which the job's resume discards anyway).
+fn abandon(writer: Writer<BufWriter<File>>) {
+    std::mem::forget(writer);
+}
+
+/// The error of a call on a writer that an earlier failure gave up.
+fn failed_before(path: &Path) -> TelemetryError {
+    TelemetryError::Mcap {
+        path: path.to_path_buf(),
+        message: "an earlier write failed; the segment takes no more data".into(),
+    }
+}
+
 /// Write the summary and footer, flush, and put the summary's schema and channel records in
 /// id order.
 fn complete(path: &Path, mut writer: Writer<BufWriter<File>>) -> Result<File, TelemetryError> {
-    writer.finish().map_err(mcap_err(path))?;
+    if let Err(e) = writer.finish() {
+        abandon(writer);
+        return Err(mcap_err(path)(e));
+    }
     let mut file = writer
         .into_inner()
         .into_inner()
@@ -982,6 +1011,47 @@ pub fn join(segments: &[PathBuf], out: &Path) -> Result<(), TelemetryError> {
 mod tests {
     use super::*;
     use std::collections::BTreeSet;
+
+    /// A device that refuses every write (`ENOSPC`), as a full filesystem
+    /// does: every failure is an error, never a panic, whether it comes at
+    /// a message, at `finish` or when the writer is dropped.
+    #[test]
+    fn a_full_device_gives_errors_not_panics() {
+        let full = Path::new("/dev/full");
+        if !full.exists() {
+            eprintln!("no /dev/full here: skipped");
+            return;
+        }
+        let energy = |k: u64| EnergyMsg {
+            t: k as f64,
+            step: k,
+            ..Default::default()
+        };
+        // Enough messages to fill the write buffer and a chunk.
+        for (n, finish) in [(0u64, true), (20_000, true), (20_000, false)] {
+            let Ok(mut w) = TelemetryWriter::create(full) else {
+                continue;
+            };
+            let mut failed = None;
+            for k in 0..n {
+                if let Err(e) = w.energy(&energy(k)) {
+                    failed = Some(e);
+                    break;
+                }
+            }
+            if let Some(e) = failed {
+                assert!(e.to_string().contains("/dev/full"), "{e}");
+                // Writing on after a failure is refused too.
+                assert!(w.energy(&energy(n)).is_err());
+            }
+            if finish {
+                let e = w.finish().unwrap_err();
+                assert!(e.to_string().contains("/dev/full"), "{e}");
+            } else {
+                drop(w);
+            }
+        }
+    }
 
     /// One logging call.
     #[derive(Clone)]
