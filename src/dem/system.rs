@@ -250,7 +250,9 @@ fn contact_sums<T: Tangential>(
     let mut worst_pair = None;
     for (p, pr) in pairs.iter().enumerate() {
         let (i, j) = (pr[0] as usize, pr[1] as usize);
-        assert!(i < n && j < n, "pair ({i}, {j}) of {n} grains");
+        if i >= n || j >= n {
+            bad_pair(i, j, n);
+        }
         let mut dummy = 0.0;
         let x = if T::ON { &mut xi[p] } else { &mut dummy };
         // The law's own contact test, from positions and radii alone, before
@@ -285,6 +287,14 @@ fn contact_sums<T: Tangential>(
         worst_ratio,
         worst_pair,
     }
+}
+
+/// The panic of a pair that names a grain beyond the arrays, out of line:
+/// the loop then keeps its indices in registers.
+#[cold]
+#[inline(never)]
+fn bad_pair(i: usize, j: usize, n: usize) -> ! {
+    panic!("pair ({i}, {j}) of {n} grains")
 }
 
 /// `for k in 0..n { body }`, with `m` one of four interleaved [`Lane`]
