@@ -96,6 +96,23 @@ impl PartialEq for Scratch {
     }
 }
 
+/// The first index of `0..n` at which `pred` is false, for a predicate that
+/// is true up to some index and false from there (binary search; for one
+/// that is not, some index at which it is false, with `pred` true at the one
+/// before).
+fn partition_point(n: usize, pred: impl Fn(usize) -> bool) -> usize {
+    let (mut lo, mut hi) = (0, n);
+    while lo < hi {
+        let mid = lo + (hi - lo) / 2;
+        if pred(mid) {
+            lo = mid + 1;
+        } else {
+            hi = mid;
+        }
+    }
+    lo
+}
+
 /// A bounding box that grows point by point.
 #[derive(Clone, Copy)]
 struct Bounds {
@@ -332,8 +349,24 @@ impl NeighborList {
                 s.order[*slot as usize] = k;
                 *slot += 1;
             }
+            // The block is ordered by advance `x · V`, and a grain closer than
+            // `h` to an active one is less than `h |V|` behind it; the
+            // entries behind the least advanced grain of `reach` by more than
+            // that (with a margin far beyond the rounding of the rigid moves
+            // and of the products) are kept unmeasured.
+            let v = self.cruise.vel;
+            let advance = |k: usize| grains.pos[k].dot(v);
+            let least = s
+                .reach
+                .iter()
+                .map(|&k| advance(k as usize))
+                .fold(Real::INFINITY, Real::min);
+            let behind = least - 1.001 * h * v.norm2().sqrt();
+            let first = partition_point(nb0, |k| advance(k) < behind);
+            s.keep
+                .extend((0..first).filter(|&k| !s.gone[k]).map(|k| k as u32));
             let skin = self.skin;
-            for k in 0..nb0 {
+            for k in first..nb0 {
                 if s.gone[k] {
                     continue;
                 }
