@@ -31,12 +31,14 @@ fn text(b: &[u8]) -> String {
 const SMOKE: &str = include_str!("../campaigns/smoke.toml");
 
 /// A campaign of one jet job of `grains` grains, until t = 300.
-fn one_job(name: &str, mu_p: f64, grains: u32) -> String {
+fn one_job(name: &str, mu_p: f64, dt_over_tc: f64) -> String {
     format!(
         r#"
 name = "{name}"
 [template.jet]
-grains = {grains}
+grains = 8000
+[template.integrator]
+dt_over_tc = {dt_over_tc:?}
 [template.run]
 t_end = 300.0
 [template.output]
@@ -220,8 +222,12 @@ fn requeued_and_time_limited_tasks_give_the_products_of_a_local_run() {
     // R: requeued by hand mid-way. L: a frictional job longer than a
     // one-minute limit whose USR1 comes 55 s before it, so it must
     // checkpoint and requeue itself. smoke: eight short jobs, four per task.
-    let r = camp("requeue", &one_job("requeue", 0.0, 8000));
-    let l = camp("limit", &one_job("limit", 0.2, 8000));
+    // Their steps are short so that both take far longer than they must
+    // however fast the host runs: L some 60 s of work on one core in a fast
+    // spell (16 s at the default step), longer than the limit itself, since
+    // Slurm may send the signal late.
+    let r = camp("requeue", &one_job("requeue", 0.0, 0.01));
+    let l = camp("limit", &one_job("limit", 0.2, 0.005));
     let smoke = camp("smoke", SMOKE);
     let said = submit(&r, &results, cwd, &[]);
     assert!(said.contains("submitted array job"), "{said}");
