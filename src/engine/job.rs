@@ -262,7 +262,14 @@ pub(crate) fn health(
     check_energy: bool,
     e_ref: Real,
 ) -> Result<()> {
-    let hint = "lower integrator.dt_over_tc (0.02 is the source's) or stiffen the material";
+    // A step too long for the contact makes the integrator unstable; grains
+    // too soft for the flow overlap too far at any step (a shorter `tc` at
+    // the same `dt_over_tc` keeps the integrator where it was).
+    let unstable =
+        "lower integrator.dt_over_tc (0.02 is the source's): the step is too long for the contact";
+    let overlap = "stiffen the grains (a shorter material.tc) if they are too soft for the flow, \
+                   or lower integrator.dt_over_tc (0.02 is the source's) if the step is too long; \
+                   health.max_overlap sets the bound";
     if let Some(step) = sys.monitor.non_finite_step {
         let g = &sys.grains;
         let bad: Vec<u32> = (0..g.len())
@@ -277,7 +284,7 @@ pub(crate) fn health(
             value: f64::NAN,
             bound: f64::MAX,
             grains: bad,
-            hint: hint.into(),
+            hint: unstable.into(),
         });
     }
     let w = sys.monitor.take_window();
@@ -289,7 +296,7 @@ pub(crate) fn health(
             value: w.ratio,
             bound: spec.health.max_overlap,
             grains: w.ids.into_iter().filter(|&i| i != u32::MAX).collect(),
-            hint: hint.into(),
+            hint: overlap.into(),
         });
     }
     if check_energy {
@@ -303,7 +310,7 @@ pub(crate) fn health(
                 value: e - e_ref,
                 bound,
                 grains: Vec::new(),
-                hint: hint.into(),
+                hint: unstable.into(),
             });
         }
     }
