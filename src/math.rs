@@ -9,13 +9,31 @@ use std::ops::{Add, AddAssign, Mul, Neg, Sub, SubAssign};
 /// The floating-point type of the physics.
 pub type Real = f64;
 
-/// A 2D vector.
+/// A 2D vector: two reals in a row (`repr(C)`), so that a slice of them is
+/// a slice of reals in the order `x0 y0 x1 y1 …` ([`flat`]).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[repr(C)]
 pub struct V2 {
     /// x component.
     pub x: Real,
     /// y component.
     pub y: Real,
+}
+
+/// The components of `v` as one slice, `x0 y0 x1 y1 …`.
+#[inline(always)]
+pub fn flat(v: &[V2]) -> &[Real] {
+    // SAFETY: `V2` is `repr(C)` with two `Real` fields and no padding, so
+    // `v` is `2 v.len()` initialised reals at an alignment that suits them,
+    // borrowed for the same lifetime.
+    unsafe { std::slice::from_raw_parts(v.as_ptr().cast::<Real>(), 2 * v.len()) }
+}
+
+/// The components of `v` as one mutable slice, `x0 y0 x1 y1 …`.
+#[inline(always)]
+pub fn flat_mut(v: &mut [V2]) -> &mut [Real] {
+    // SAFETY: as for `flat`, with the unique borrow passed on.
+    unsafe { std::slice::from_raw_parts_mut(v.as_mut_ptr().cast::<Real>(), 2 * v.len()) }
 }
 
 impl V2 {

@@ -14,10 +14,11 @@ use crate::dem::grains::{Grains, Kind, PermuteScratch};
 use crate::dem::material::Material;
 use crate::dem::neighbor::NeighborList;
 use crate::dem::rng::Rng;
-use crate::math::{Real, V2};
+use crate::math::{flat, flat_mut, Real, V2};
 use serde::{Deserialize, Serialize};
 
 mod par;
+mod update;
 
 /// Time integration scheme.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
@@ -967,7 +968,17 @@ impl System {
             &g.alpha[r.clone()],
         );
         let (pw, pal) = (&mut g.prev_omega[r.clone()], &mut g.prev_alpha[r]);
-        let lane = moved_over!(pos.len(), |k, m| {
+        let len = pos.len();
+        let (k, wide) = update::ab2_fours(
+            h,
+            flat_mut(pos),
+            flat_mut(vel),
+            flat(acc),
+            flat_mut(pv),
+            flat_mut(pa),
+        );
+        let mut lane = wide.fold();
+        for k in k..len {
             let v0 = vel[k];
             let a = acc[k];
             let dx = h * (3.0 * v0 - pv[k]);
@@ -977,18 +988,12 @@ impl System {
             vel[k] = v;
             pv[k] = v0;
             pa[k] = a;
-            m.add(dx.norm2(), v.norm2());
-            m.place(p);
-            if T::ON {
-                let (w0, al) = (omega[k], alpha[k]);
-                angle[k] += h * (3.0 * w0 - pw[k]);
-                let w = w0 + h * (3.0 * al - pal[k]);
-                omega[k] = w;
-                pw[k] = w0;
-                pal[k] = al;
-                m.check(w);
-            }
-        });
+            lane.add(dx.norm2(), v.norm2());
+            lane.place(p);
+        }
+        if T::ON {
+            lane.check(update::ab2_spin(h, angle, omega, alpha, pw, pal));
+        }
         m.merge(lane.moved(&keep));
         self.after_move(m);
     }
