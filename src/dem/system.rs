@@ -247,6 +247,8 @@ fn contact_sums<T: Tangential>(
     };
     let acc = &mut acc[..n];
     let tq = if T::ON { &mut tq[..n] } else { tq };
+    // One history per pair (none without friction): no bounds check per pair.
+    let xi = if T::ON { &mut xi[..pairs.len()] } else { xi };
     let mut contacts = 0u64;
     let mut worst_pair = None;
     for (p, pr) in pairs.iter().enumerate() {
