@@ -1,9 +1,10 @@
-//! The translational AB2 update over whole groups of four grains, in two
+//! The AB2 update in groups of four grains. The translations come in two
 //! forms with the same bits: AVX vector instructions where the build has
 //! them (a host-CPU or x86-64-v3 build), and portable code elsewhere. Both
 //! apply the per-grain formulas of `System::ab2_update` component by
 //! component, and track the same running extrema (`Lane`) in eight slots,
-//! one per component of the four grains.
+//! one per component of the four grains. The rotations keep four sums, one
+//! per grain of a group, which the compiler vectorises itself.
 
 use super::{larger, smaller, Lane};
 use crate::math::{Real, V2};
