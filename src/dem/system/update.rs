@@ -3,8 +3,8 @@
 //! them (a host-CPU or x86-64-v3 build), and portable code elsewhere. Both
 //! apply the per-grain formulas of `System::ab2_update` component by
 //! component, and track the same running extrema (`Lane`) in eight slots,
-//! one per component of the four grains. The rotations keep four sums, one
-//! per grain of a group, which the compiler vectorises itself.
+//! one per component of the four grains. The rotations keep four NaN sums,
+//! one per grain of a group, so that no sum chains every grain to the last.
 
 use super::{larger, smaller, Lane};
 use crate::math::{Real, V2};
