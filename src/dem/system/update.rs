@@ -13,7 +13,7 @@ use crate::math::{Real, V2};
 /// four [`V2`]s (`x0 y0 x1 y1 …`). A grain's squared length is formed in
 /// both of its slots (`x² + y²` and `y² + x²`, the same number), so that
 /// every update is one operation on all eight slots.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug)]
 pub(super) struct Wide {
     max_dx2: [Real; 8],
     nan: [Real; 8],
@@ -86,10 +86,10 @@ pub(super) fn ab2_spin(
     let n = omega.len();
     let (angle, alpha) = (&mut angle[..n], &alpha[..n]);
     let (pw, pal) = (&mut prev_omega[..n], &mut prev_alpha[..n]);
-    // Four sums, one per slot of a group of four grains, so that the
-    // group's updates are one vector operation.
+    // Four sums, one per grain of a group of four, so that no sum chains
+    // every grain to the last.
     let mut nan = [0.0; 4];
-    let one = |k: usize, nan: &mut Real| {
+    let mut one = |k: usize, nan: &mut Real| {
         let (w0, al) = (omega[k], alpha[k]);
         angle[k] += h * (3.0 * w0 - pw[k]);
         let w = w0 + h * (3.0 * al - pal[k]);
@@ -98,7 +98,6 @@ pub(super) fn ab2_spin(
         pal[k] = al;
         *nan += w * 0.0;
     };
-    let mut one = one;
     let fours = n / 4;
     for c in 0..fours {
         for (e, s) in nan.iter_mut().enumerate() {
@@ -206,7 +205,6 @@ mod avx {
             hi: _mm256_set1_pd(Real::NEG_INFINITY),
             pos_nan: zero,
         };
-        let mut acc2 = [empty; 2];
         let (pp, pv, pa) = (pos.as_mut_ptr(), vel.as_mut_ptr(), acc.as_ptr());
         let (pq, pqa) = (prev_vel.as_mut_ptr(), prev_acc.as_mut_ptr());
         // One grain pair (four reals at offset `o`) into the accumulators `m`.
@@ -236,12 +234,12 @@ mod avx {
             m.hi = _mm256_max_pd(p, m.hi);
             m.pos_nan = _mm256_add_pd(m.pos_nan, _mm256_mul_pd(pair_sum(p), zero));
         };
-        let [mut m0, mut m1] = acc2;
+        let (mut m0, mut m1) = (empty, empty);
         for c in 0..fours {
             pair(8 * c, &mut m0);
             pair(8 * c + 4, &mut m1);
         }
-        acc2 = [m0, m1];
+        let acc2 = [m0, m1];
         let mut w = Wide::EMPTY;
         let out = |s: &mut [Real; 8], r: [F4; 2]| {
             _mm256_storeu_pd(s.as_mut_ptr(), r[0]);
