@@ -27,6 +27,7 @@
 
 use crate::dem::grains::{Grains, Kind, PermuteScratch};
 use crate::math::{Real, V2};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 /// Most cells along one axis; beyond, cells grow, which keeps the search
@@ -87,12 +88,87 @@ struct Scratch {
     new_of: Vec<u32>,
     /// Old histories grouped by their pair's lower new index: (higher, ξ).
     by_low: Vec<(u32, Real)>,
+    /// Pairs of each run of rows, when they are listed on several threads.
+    row_pairs: Vec<Vec<[u32; 2]>>,
 }
 
 /// Scratch is not state: it never makes two lists differ.
 impl PartialEq for Scratch {
     fn eq(&self, _: &Self) -> bool {
         true
+    }
+}
+
+/// What step 5 of [`NeighborList::rebuild`] lists pairs from: the sorted
+/// active grains and their cells.
+struct Rows<'a> {
+    grid: &'a Grid,
+    /// First grain of each cell (and the end of the last).
+    start: &'a [u32],
+    pos: &'a [V2],
+    rad: &'a [Real],
+    kind: &'a [Kind],
+    skin: Real,
+}
+
+impl Rows<'_> {
+    /// Append the pairs of the cells of rows `rows` to `buf`, half stencil:
+    /// the rest of the same cell and the +x cell (contiguous in the sorted
+    /// arrays), then the three cells of the next row (contiguous too). Every
+    /// candidate is written and kept by advancing the length, so the loop
+    /// has no unpredictable branch.
+    fn list(&self, rows: std::ops::Range<usize>, buf: &mut Vec<[u32; 2]>) {
+        let Rows {
+            grid,
+            start,
+            pos,
+            rad,
+            kind,
+            skin,
+        } = *self;
+        let (ncx, ncy) = (grid.ncx, grid.ncy);
+        let mut len = buf.len();
+        for cy in rows {
+            for cx in 0..ncx {
+                let c = cy * ncx + cx;
+                let (a0, a1) = (start[c] as usize, start[c + 1] as usize);
+                if a0 == a1 {
+                    continue;
+                }
+                let same_end = if cx + 1 < ncx {
+                    start[c + 2] as usize
+                } else {
+                    a1
+                };
+                let (r0, r1) = if cy + 1 < ncy {
+                    let row = (cy + 1) * ncx;
+                    let (lo, hi) = (cx.saturating_sub(1), (cx + 1).min(ncx - 1));
+                    (start[row + lo] as usize, start[row + hi + 1] as usize)
+                } else {
+                    (0, 0)
+                };
+                for i in a0..a1 {
+                    // Room for every candidate of grain `i` (per grain, not
+                    // per cell: one crowded cell must not ask for its square).
+                    let most = len + (same_end - i - 1) + (r1 - r0);
+                    if buf.len() < most {
+                        buf.resize(most.max(2 * buf.len()), [0, 0]);
+                    }
+                    let pi = pos[i];
+                    let ri_s = rad[i] + skin;
+                    let jet_i = kind[i] == Kind::Jet;
+                    for (j0, j1) in [(i + 1, same_end), (r0, r1)] {
+                        for j in j0..j1 {
+                            let cut = ri_s + rad[j];
+                            let near = (pi - pos[j]).norm2() < cut * cut;
+                            buf[len] = [i as u32, j as u32];
+                            len += (near & (jet_i | (kind[j] == Kind::Jet))) as usize;
+                        }
+                    }
+                }
+            }
+        }
+        buf.truncate(len);
     }
 }
 
@@ -250,6 +326,8 @@ impl NeighborList {
     /// carry histories over. `keep_history` is true for frictional scenes.
     /// With `check_cruise`, the cruising grains are also searched for pairs
     /// (by brute force; for tests of the shortcut): any found is appended.
+    /// With `threads > 1` (on the current rayon pool) the pairs and their
+    /// histories are found in parallel; the list is the same.
     pub fn rebuild(
         &mut self,
         grains: &mut Grains,
@@ -257,6 +335,7 @@ impl NeighborList {
         keep_history: bool,
         permute: &mut PermuteScratch,
         check_cruise: bool,
+        threads: usize,
     ) {
         let s = &mut self.scratch;
         // 1. Histories of touching pairs, by their grains' current indices.
@@ -443,59 +522,37 @@ impl NeighborList {
         grains.permute_from(first_lost, &s.tail, permute);
         self.cruise.len = nb1 as u32;
 
-        // 5. Pairs, half stencil: the rest of the same cell and the +x cell
-        //    (contiguous in the sorted arrays), then the three cells of the
-        //    next row (contiguous too). Every candidate is written and kept
-        //    by advancing the length, so the loop has no unpredictable branch.
-        let skin = self.skin;
-        let (pos, rad, kind) = (&grains.pos[..], &grains.radius[..], &grains.kind[..]);
-        let (ncx, ncy) = (grid.ncx, grid.ncy);
-        let buf = &mut self.pairs;
-        buf.clear();
-        let mut len = 0;
-        for cy in 0..ncy {
-            for cx in 0..ncx {
-                let c = cy * ncx + cx;
-                let (a0, a1) = (s.start[c] as usize, s.start[c + 1] as usize);
-                if a0 == a1 {
-                    continue;
-                }
-                let same_end = if cx + 1 < ncx {
-                    s.start[c + 2] as usize
-                } else {
-                    a1
-                };
-                let (r0, r1) = if cy + 1 < ncy {
-                    let row = (cy + 1) * ncx;
-                    let (lo, hi) = (cx.saturating_sub(1), (cx + 1).min(ncx - 1));
-                    (s.start[row + lo] as usize, s.start[row + hi + 1] as usize)
-                } else {
-                    (0, 0)
-                };
-                for i in a0..a1 {
-                    // Room for every candidate of grain `i` (per grain, not
-                    // per cell: one crowded cell must not ask for its square).
-                    let most = len + (same_end - i - 1) + (r1 - r0);
-                    if buf.len() < most {
-                        buf.resize(most.max(2 * buf.len()), [0, 0]);
-                    }
-                    let pi = pos[i];
-                    let ri_s = rad[i] + skin;
-                    let jet_i = kind[i] == Kind::Jet;
-                    for (j0, j1) in [(i + 1, same_end), (r0, r1)] {
-                        for j in j0..j1 {
-                            let cut = ri_s + rad[j];
-                            let near = (pi - pos[j]).norm2() < cut * cut;
-                            buf[len] = [i as u32, j as u32];
-                            len += (near & (jet_i | (kind[j] == Kind::Jet))) as usize;
-                        }
-                    }
-                }
+        // 5. Pairs, row by row of cells; on several threads, balanced runs
+        //    of rows each into a buffer of its own, joined in row order.
+        let rows = Rows {
+            grid: &grid,
+            start: &s.start,
+            pos: &grains.pos,
+            rad: &grains.radius,
+            kind: &grains.kind,
+            skin: self.skin,
+        };
+        self.pairs.clear();
+        let ncy = grid.ncy;
+        if threads <= 1 {
+            rows.list(0..ncy, &mut self.pairs);
+        } else {
+            let parts = 4 * threads;
+            let active = s.order.len();
+            let first = |r: usize| s.start[r * grid.ncx] as usize - nb1;
+            let cut: Vec<usize> = (0..=parts)
+                .map(|q| partition_point(ncy, |r| first(r) < q * active / parts))
+                .collect();
+            s.row_pairs.resize_with(parts, Vec::new);
+            s.row_pairs.par_iter_mut().enumerate().for_each(|(q, buf)| {
+                buf.clear();
+                rows.list(cut[q]..if q + 1 == parts { ncy } else { cut[q + 1] }, buf);
+            });
+            for buf in &s.row_pairs {
+                self.pairs.extend_from_slice(buf);
             }
         }
-        buf.truncate(len);
-        let pos = &grains.pos;
-        let rad = &grains.radius;
+        let (pos, rad, skin) = (&grains.pos, &grains.radius, self.skin);
         if check_cruise {
             for i in 0..nb1 {
                 for j in 0..grains.len() {
@@ -546,13 +603,18 @@ impl NeighborList {
                 *slot += 1;
             }
             let (start, by_low) = (&s.start, &s.by_low);
-            self.xi.extend(self.pairs.iter().map(|&[i, j]| {
+            let find = |&[i, j]: &[u32; 2]| {
                 let (lo, hi) = (i.min(j), i.max(j));
                 by_low[start[lo as usize] as usize..start[lo as usize + 1] as usize]
                     .iter()
                     .find(|e| e.0 == hi)
                     .map_or(0.0, |e| e.1)
-            }));
+            };
+            if threads <= 1 {
+                self.xi.extend(self.pairs.iter().map(find));
+            } else {
+                self.xi.par_extend(self.pairs.par_iter().map(find));
+            }
         }
         self.drift = 0.0;
         self.builds += 1;
@@ -714,7 +776,7 @@ mod tests {
     /// A frictionless list (skin 0.08) after its first build.
     fn first_build(grains: &mut Grains) -> NeighborList {
         let mut nl = NeighborList::new(0.08);
-        nl.rebuild(grains, &[], false, &mut PermuteScratch::default(), false);
+        nl.rebuild(grains, &[], false, &mut PermuteScratch::default(), false, 1);
         nl
     }
 

@@ -139,6 +139,8 @@ struct Work {
     resolved: bool,
     /// Buffers of the multi-threaded step (unused by the serial one).
     par: par::Scratch,
+    /// Threads of the pool the steps are running on (0 or 1: serially).
+    threads: usize,
     /// Do the work the cruising shortcut skips (tests of the shortcut).
     no_skip: bool,
     /// Bounding box `[lo, hi]` of the cruising block, moved with it; `None`
@@ -421,6 +423,27 @@ impl Lane {
     }
 }
 
+/// `count` times `p += dx` for every `p` of `block`. Eight grains at a time,
+/// so that the additions of one grain, each waiting for the last, overlap
+/// with those of the others and the positions are read and written once.
+fn owe(block: &mut [V2], dx: V2, count: u32) {
+    let mut chunks = block.chunks_exact_mut(8);
+    for c in &mut chunks {
+        let mut q: [V2; 8] = (*c).try_into().unwrap();
+        for _ in 0..count {
+            for p in &mut q {
+                *p += dx;
+            }
+        }
+        c.copy_from_slice(&q);
+    }
+    for p in chunks.into_remainder() {
+        for _ in 0..count {
+            *p += dx;
+        }
+    }
+}
+
 /// `[lo, hi]` corners of the points' bounding box; NaN corners if a
 /// coordinate is NaN, so that no containment test passes.
 fn bounding_box(pts: &[V2]) -> [V2; 2] {
@@ -515,9 +538,9 @@ impl System {
 
     /// Advance by `n` steps on the threads of `pool` (serially without one,
     /// or when it has a single thread). The result is bit-identical to
-    /// [`System::run`] whatever the number of threads: contacts are evaluated
-    /// in parallel into a per-pair buffer, and every grain then sums its
-    /// contributions in pair order, exactly as the serial loop does.
+    /// [`System::run`] whatever the number of threads: every grain sums its
+    /// contact forces in pair order, exactly as the serial loop does
+    /// (`system/par.rs`).
     pub fn run_on(&mut self, n: u64, pool: Option<&rayon::ThreadPool>) {
         match pool {
             Some(pool) if pool.current_num_threads() > 1 => {
@@ -653,18 +676,26 @@ impl System {
     fn rebuild<T: Tangential>(&mut self) {
         let mut remove = self.record_exits();
         let check = self.work.no_skip;
+        let threads = self.work.threads;
         self.nlist.rebuild(
             &mut self.grains,
             &remove,
             T::ON,
             &mut self.work.permute,
             check,
+            threads,
         );
         remove.clear();
         self.pending_exit = remove;
         if self.nlist.builds == 1 && self.form_cruise::<T>() {
-            self.nlist
-                .rebuild(&mut self.grains, &[], T::ON, &mut self.work.permute, check);
+            self.nlist.rebuild(
+                &mut self.grains,
+                &[],
+                T::ON,
+                &mut self.work.permute,
+                check,
+                threads,
+            );
         }
         self.resolve();
     }
@@ -924,29 +955,21 @@ impl System {
         lane.moved(&ExitBox::EVERYWHERE)
     }
 
-    /// Make the block's owed moves ([`Lag`]). Eight grains at a time, so
-    /// that the additions of one grain, each waiting for the last, overlap
-    /// with those of the others and the positions are read and written once.
+    /// Make the block's owed moves ([`Lag`]), on the pool's threads when the
+    /// steps run on several (each grain's additions are its own).
     fn catch_up(&mut self) {
         let Lag { dx, count } = std::mem::take(&mut self.work.lag);
         if count == 0 {
             return;
         }
         let block = &mut self.grains.pos[..self.nlist.cruising()];
-        let mut chunks = block.chunks_exact_mut(8);
-        for c in &mut chunks {
-            let mut q: [V2; 8] = (*c).try_into().unwrap();
-            for _ in 0..count {
-                for p in &mut q {
-                    *p += dx;
-                }
-            }
-            c.copy_from_slice(&q);
-        }
-        for p in chunks.into_remainder() {
-            for _ in 0..count {
-                *p += dx;
-            }
+        if self.work.threads > 1 {
+            use rayon::prelude::*;
+            block
+                .par_chunks_mut(1 << 14)
+                .for_each(|c| owe(c, dx, count));
+        } else {
+            owe(block, dx, count);
         }
     }
 

@@ -4,16 +4,19 @@
 //!
 //! A force evaluation is two parallel passes over fixed chunks:
 //!
-//! - pass A evaluates every listed pair into a per-pair buffer (each pair
-//!   owns its tangential history `ξ`, so advancing it in parallel is
-//!   race-free);
+//! - pass A goes over the listed pairs, chunk by chunk, and adds each
+//!   touching pair's force and torque into its two grains, in pair order
+//!   (each pair owns its tangential history `ξ`, so advancing it in
+//!   parallel is race-free). A grain belongs to the chunk of its first
+//!   pair (an index rebuilt with the pair list); only that chunk adds into
+//!   it directly. A later chunk's terms for the grain, few because the
+//!   pairs are ordered by cell, are kept in a list that is added in chunk
+//!   order after the pass;
 //! - pass B goes over the grains: each grain adds, in the serial order, its
-//!   body force, its pair forces in pair order (from a per-grain index of its
-//!   pairs, rebuilt with the pair list), its plane contact, its tether and
-//!   bond forces (evaluated serially beforehand into a small buffer), scales
-//!   by `1/m` and `1/I` and, fused in the same pass, takes the integrator
-//!   update that follows the evaluation (AB2, or the closing kick of velocity
-//!   Verlet).
+//!   plane contact, its tether and bond forces (evaluated serially
+//!   beforehand into a small buffer), scales by `1/m` and `1/I` and, fused
+//!   in the same pass, takes the integrator update that follows the
+//!   evaluation (AB2, or the closing kick of velocity Verlet).
 //!
 //! A grain's sums are thus formed term by term in exactly the serial order;
 //! no floating-point reduction depends on how the work is split. Monitor
@@ -29,24 +32,24 @@ use crate::dem::grains::Grains;
 use crate::math::{Real, V2};
 use rayon::prelude::*;
 
-/// What one listed pair produced in pass A.
-#[derive(Clone, Copy, Debug, Default)]
-struct PairOut {
+/// A term of pass A for a grain of an earlier chunk: `k << 1 | (k is the
+/// pair's second grain)`, the pair's force on its first grain and its `Ft`.
+#[derive(Clone, Copy, Debug)]
+struct Deferred {
+    ent: u32,
     force: V2,
     ft: Real,
-    touch: bool,
 }
 
 /// Buffers and indices of the multi-threaded step (derived, never state).
 #[derive(Clone, Debug, Default)]
 pub(super) struct Scratch {
-    out: Vec<PairOut>,
-    /// Per grain `k`, `pair_ent[pair_start[k]..pair_start[k + 1]]` are its
-    /// pairs in ascending order, as `p << 1 | (k is the second grain)`.
-    pair_start: Vec<u32>,
-    pair_ent: Vec<u32>,
-    /// `nlist.builds` of the list the pair index was made for.
-    pair_for: Option<u64>,
+    /// Per grain, the pair chunk of its first pair (`u32::MAX`: none).
+    owner: Vec<u32>,
+    /// `nlist.builds` and chunk length the owners were found for.
+    owner_for: Option<(u64, usize)>,
+    /// Per pair chunk, its terms for grains of earlier chunks.
+    deferred: Vec<Vec<Deferred>>,
     /// Per grain, its tethers then its bonds in order, as `s << 1 | sign`
     /// with `s` an index into `spring_f` (tethers first, then bonds).
     spring_start: Vec<u32>,
@@ -55,6 +58,27 @@ pub(super) struct Scratch {
     cursor: Vec<u32>,
     /// The spring index is valid for the current resolved indices.
     pub(super) springs_valid: bool,
+}
+
+/// A pointer to the start of a per-grain array that the chunks of pass A
+/// write through, each to the grains it owns.
+#[derive(Clone, Copy)]
+struct Shared<T>(*mut T);
+// SAFETY: used only in pass A, where every element is written by the one
+// chunk that owns it (`Scratch::owner`) and read by no other.
+unsafe impl<T: Send> Send for Shared<T> {}
+unsafe impl<T: Send> Sync for Shared<T> {}
+
+impl<T> Shared<T> {
+    /// Element `k` (a method, so that closures capture the whole wrapper).
+    ///
+    /// # Safety
+    /// `k` is within the array, and no one else accesses element `k` meanwhile.
+    #[allow(clippy::mut_from_ref)]
+    unsafe fn at(&self, k: usize) -> &mut T {
+        // SAFETY: as the caller promises.
+        unsafe { &mut *self.0.add(k) }
+    }
 }
 
 /// What pass B does after a grain's force evaluation.
@@ -159,6 +183,7 @@ fn grain_chunks(g: &mut Grains, from: usize, len: usize) -> Vec<GrainChunk<'_>> 
 impl System {
     /// The steps of [`System::run_with`] on the current rayon pool.
     pub(super) fn run_par<T: Tangential, const VERLET: bool>(&mut self, n: u64, threads: usize) {
+        self.work.threads = threads;
         for _ in 0..n {
             if VERLET {
                 if self.fresh {
@@ -179,35 +204,29 @@ impl System {
             }
         }
         self.catch_up();
+        self.work.threads = 0;
     }
 
-    /// Make the per-grain pair and spring indices current.
-    fn index_par(&mut self) {
+    /// Make the grains' owners (for pair chunks of `pair_len`) and the
+    /// spring index current.
+    fn index_par(&mut self, pair_len: usize) {
         let s = &mut self.work.par;
         let n = self.grains.len();
-        if s.pair_for != Some(self.nlist.builds) || s.pair_start.len() != n + 1 {
-            let pairs = &self.nlist.pairs;
-            s.pair_start.clear();
-            s.pair_start.resize(n + 1, 0);
-            for pr in pairs {
-                s.pair_start[pr[0] as usize + 1] += 1;
-                s.pair_start[pr[1] as usize + 1] += 1;
-            }
-            for k in 0..n {
-                s.pair_start[k + 1] += s.pair_start[k];
-            }
-            s.cursor.clear();
-            s.cursor.extend_from_slice(&s.pair_start[..n]);
-            s.pair_ent.clear();
-            s.pair_ent.resize(2 * pairs.len(), 0);
-            for (p, pr) in pairs.iter().enumerate() {
-                for (side, &k) in pr.iter().enumerate() {
-                    let c = &mut s.cursor[k as usize];
-                    s.pair_ent[*c as usize] = (p as u32) << 1 | side as u32;
-                    *c += 1;
+        let key = (self.nlist.builds, pair_len);
+        if s.owner_for != Some(key) || s.owner.len() != n {
+            s.owner.clear();
+            s.owner.resize(n, u32::MAX);
+            for (c, chunk) in self.nlist.pairs.chunks(pair_len).enumerate() {
+                for pr in chunk {
+                    for &k in pr {
+                        let o = &mut s.owner[k as usize];
+                        if *o == u32::MAX {
+                            *o = c as u32;
+                        }
+                    }
                 }
             }
-            s.pair_for = Some(self.nlist.builds);
+            s.owner_for = Some(key);
         }
         if !s.springs_valid || s.spring_start.len() != n + 1 {
             // (spring index, grain, sign) in the serial order: tethers, then bonds.
@@ -254,7 +273,9 @@ impl System {
         if !advance {
             law.dt = 0.0;
         }
-        self.index_par();
+        let np = self.nlist.pairs.len();
+        let pair_len = chunk_len(np, threads);
+        self.index_par(pair_len);
         let initial = self.monitor.window_overlap.ratio;
 
         // Tether and bond forces from the state before any update (few: serial).
@@ -280,12 +301,23 @@ impl System {
             }
         }
 
-        // Pass A: the pairs.
+        // Pass A: the pairs, into `acc` and `alpha` from the body forces.
+        let k0 = self.first_active();
+        let g = &mut self.grains;
+        if g.body_force.is_empty() {
+            g.acc[k0..].fill(V2::ZERO);
+        } else {
+            g.acc.copy_from_slice(&g.body_force);
+        }
+        if T::ON {
+            g.alpha[k0..].fill(0.0);
+        }
         let s = &mut self.work.par;
-        let np = self.nlist.pairs.len();
-        s.out.resize(np, PairOut::default());
+        let chunks = np.div_ceil(pair_len);
+        s.deferred.resize_with(chunks, Vec::new);
         let part_a: Vec<Partial> = {
-            let g = &self.grains;
+            let n = g.len();
+            let (acc, alpha) = (Shared(g.acc.as_mut_ptr()), Shared(g.alpha.as_mut_ptr()));
             let k = super::Kinematics {
                 pos: &g.pos,
                 vel: &g.vel,
@@ -293,38 +325,55 @@ impl System {
                 omega: &g.omega,
             };
             let rad = &g.radius;
+            let owner = &s.owner;
             let pairs = &self.nlist.pairs;
-            let len = chunk_len(np, threads);
-            let mut xis = self.nlist.xi.chunks_mut(len);
-            let jobs: Vec<(usize, &mut [PairOut], &mut [Real])> = s
-                .out
-                .chunks_mut(len)
+            let mut xis = self.nlist.xi.chunks_mut(pair_len);
+            let jobs: Vec<_> = pairs
+                .chunks(pair_len)
+                .zip(s.deferred.iter_mut())
                 .enumerate()
-                .map(|(c, o)| (c * len, o, xis.next().unwrap_or_default()))
+                .map(|(c, (prs, d))| (c, prs, xis.next().unwrap_or_default(), d))
                 .collect();
             jobs.into_par_iter()
-                .map(|(p0, out, xis)| {
+                .map(|(c, prs, xis, deferred)| {
                     let mut part = Partial::default();
                     let mut worst_ratio = initial;
-                    for (q, o) in out.iter_mut().enumerate() {
-                        let pr = pairs[p0 + q];
+                    deferred.clear();
+                    for (q, &pr) in prs.iter().enumerate() {
                         let (i, j) = (pr[0] as usize, pr[1] as usize);
+                        assert!(i < n && j < n, "pair ({i}, {j}) of {n} grains");
                         let mut dummy = 0.0;
                         let xi = if T::ON { &mut xis[q] } else { &mut dummy };
-                        let Some(c) =
+                        let Some(f) =
                             contact::pair::<T>(&law, &k.side::<T>(i), &k.side::<T>(j), xi)
                         else {
                             *xi = 0.0;
-                            o.touch = false;
                             continue;
                         };
-                        *o = PairOut {
-                            force: c.force,
-                            ft: c.ft,
-                            touch: true,
-                        };
+                        for (side, kk) in [i, j].into_iter().enumerate() {
+                            if owner[kk] == c as u32 {
+                                // SAFETY: `kk < n`, and this chunk owns grain `kk`.
+                                unsafe {
+                                    let a = acc.at(kk);
+                                    if side == 0 {
+                                        *a += f.force;
+                                    } else {
+                                        *a -= f.force;
+                                    }
+                                    if T::ON {
+                                        *alpha.at(kk) -= rad[kk] * f.ft;
+                                    }
+                                }
+                            } else {
+                                deferred.push(Deferred {
+                                    ent: (kk as u32) << 1 | side as u32,
+                                    force: f.force,
+                                    ft: f.ft,
+                                });
+                            }
+                        }
                         part.contacts += 1;
-                        let ratio = c.delta / (2.0 * rad[i].min(rad[j]));
+                        let ratio = f.delta / (2.0 * rad[i].min(rad[j]));
                         if ratio > worst_ratio {
                             worst_ratio = ratio;
                             part.worst = Some((ratio, pr));
@@ -334,6 +383,20 @@ impl System {
                 })
                 .collect()
         };
+        // The later chunks' terms, in chunk and pair order.
+        for d in &s.deferred[..chunks] {
+            for e in d {
+                let kk = (e.ent >> 1) as usize;
+                if e.ent & 1 == 0 {
+                    g.acc[kk] += e.force;
+                } else {
+                    g.acc[kk] -= e.force;
+                }
+                if T::ON {
+                    g.alpha[kk] -= g.radius[kk] * e.ft;
+                }
+            }
+        }
 
         // Pass B: the grains.
         let h = 0.5 * self.dt;
@@ -341,14 +404,11 @@ impl System {
         let bx = self.exit_box;
         // The cruising grains `0..k0` feel nothing (their `a` stays zero)
         // and take the one displacement of the block, below.
-        let k0 = self.first_active();
         let s = &self.work.par;
-        let len = chunk_len(self.grains.len() - k0, threads);
-        let g = &mut self.grains;
+        let len = chunk_len(g.len() - k0, threads);
         let radius = std::mem::take(&mut g.radius);
         let inv_mass = std::mem::take(&mut g.inv_mass);
         let inv_inertia = std::mem::take(&mut g.inv_inertia);
-        let body_force = std::mem::take(&mut g.body_force);
         let part_b: Vec<Partial> = grain_chunks(g, k0, len)
             .into_par_iter()
             .map(|c| {
@@ -356,27 +416,8 @@ impl System {
                 let mut worst_ratio = initial;
                 for q in 0..c.acc.len() {
                     let k = c.k0 + q;
-                    let mut a = if body_force.is_empty() {
-                        V2::ZERO
-                    } else {
-                        body_force[k]
-                    };
-                    let mut tq: Real = 0.0;
-                    let (e0, e1) = (s.pair_start[k] as usize, s.pair_start[k + 1] as usize);
-                    for &e in &s.pair_ent[e0..e1] {
-                        let o = &s.out[(e >> 1) as usize];
-                        if !o.touch {
-                            continue;
-                        }
-                        if e & 1 == 0 {
-                            a += o.force;
-                        } else {
-                            a -= o.force;
-                        }
-                        if T::ON {
-                            tq -= radius[k] * o.ft;
-                        }
-                    }
+                    let mut a = c.acc[q];
+                    let mut tq: Real = if T::ON { c.alpha[q] } else { 0.0 };
                     if let Some(plane) = plane {
                         if inv_mass[k] != 0.0 {
                             let side = Side {
@@ -470,7 +511,6 @@ impl System {
         g.radius = radius;
         g.inv_mass = inv_mass;
         g.inv_inertia = inv_inertia;
-        g.body_force = body_force;
 
         // The monitor, merged in the serial order.
         let mut contacts = 0u64;
