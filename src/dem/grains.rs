@@ -155,6 +155,21 @@ impl Grains {
         g
     }
 
+    /// Start a force evaluation, whose sums then accumulate in `acc` and
+    /// `alpha`: `acc` holds the body forces (every grain's), or zero from
+    /// `k0` on in a scene without any; with `torques`, `alpha` is zero from
+    /// `k0` on. The grains before `k0` (the cruising block) feel nothing.
+    pub fn start_forces(&mut self, k0: usize, torques: bool) {
+        if self.body_force.is_empty() {
+            self.acc[k0..].fill(V2::ZERO);
+        } else {
+            self.acc.copy_from_slice(&self.body_force);
+        }
+        if torques {
+            self.alpha[k0..].fill(0.0);
+        }
+    }
+
     /// Drop the arrays only rotation needs (`angle`, `alpha`, `prev_omega`,
     /// `prev_alpha`; `omega` stays, as frames store it): a frictionless
     /// scene never reads or writes them, and they are 32 of its bytes per

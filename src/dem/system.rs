@@ -802,14 +802,7 @@ impl System {
         let g = &mut self.grains;
         let n = g.len();
         // Forces accumulate in `acc` and torques in `alpha`, scaled at the end.
-        if g.body_force.is_empty() {
-            g.acc[k0..].fill(V2::ZERO);
-        } else {
-            g.acc.copy_from_slice(&g.body_force);
-        }
-        if T::ON {
-            g.alpha[k0..].fill(0.0);
-        }
+        g.start_forces(k0, T::ON);
         let mut worst_ratio = self.monitor.window_overlap.ratio;
         let sums = contact_sums::<T>(
             &law,

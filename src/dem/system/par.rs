@@ -304,14 +304,7 @@ impl System {
         // Pass A: the pairs, into `acc` and `alpha` from the body forces.
         let k0 = self.first_active();
         let g = &mut self.grains;
-        if g.body_force.is_empty() {
-            g.acc[k0..].fill(V2::ZERO);
-        } else {
-            g.acc.copy_from_slice(&g.body_force);
-        }
-        if T::ON {
-            g.alpha[k0..].fill(0.0);
-        }
+        g.start_forces(k0, T::ON);
         let s = &mut self.work.par;
         let chunks = np.div_ceil(pair_len);
         s.deferred.resize_with(chunks, Vec::new);
