@@ -540,13 +540,16 @@ impl NeighborList {
             let parts = 4 * threads;
             let active = s.order.len();
             let first = |r: usize| s.start[r * grid.ncx] as usize - nb1;
-            let cut: Vec<usize> = (0..=parts)
+            // Run `q` starts at the first row holding grain `q · active / parts`;
+            // the last one ends with the grid, empty rows included.
+            let mut cut: Vec<usize> = (0..parts)
                 .map(|q| partition_point(ncy, |r| first(r) < q * active / parts))
                 .collect();
+            cut.push(ncy);
             s.row_pairs.resize_with(parts, Vec::new);
             s.row_pairs.par_iter_mut().enumerate().for_each(|(q, buf)| {
                 buf.clear();
-                rows.list(cut[q]..if q + 1 == parts { ncy } else { cut[q + 1] }, buf);
+                rows.list(cut[q]..cut[q + 1], buf);
             });
             for buf in &s.row_pairs {
                 self.pairs.extend_from_slice(buf);

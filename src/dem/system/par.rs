@@ -334,7 +334,9 @@ impl System {
                     deferred.clear();
                     for (q, &pr) in prs.iter().enumerate() {
                         let (i, j) = (pr[0] as usize, pr[1] as usize);
-                        assert!(i < n && j < n, "pair ({i}, {j}) of {n} grains");
+                        if i >= n || j >= n {
+                            super::bad_pair(i, j, n);
+                        }
                         let mut dummy = 0.0;
                         let xi = if T::ON { &mut xis[q] } else { &mut dummy };
                         let Some(f) =
