@@ -92,7 +92,18 @@ fn sigint_checkpoints_and_says_how_to_resume() {
     let (job, reference) = reference(dir.path());
     let out = dir.path().join("interrupted");
     let child = granjet(&job, &out).spawn().unwrap();
-    std::thread::sleep(Duration::from_millis(150));
+    // The signal must find the handler in place, however slowly the process
+    // starts on a loaded machine: it is installed before the run makes
+    // `segments/`.
+    let began = std::time::Instant::now();
+    while !out.join("segments").exists() {
+        assert!(
+            began.elapsed() < Duration::from_secs(120),
+            "the job never started"
+        );
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    std::thread::sleep(Duration::from_millis(100));
     let _ = Command::new("kill")
         .arg("-INT")
         .arg(child.id().to_string())

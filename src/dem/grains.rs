@@ -209,21 +209,56 @@ impl Grains {
     /// Re-order the arrays from index `start` on: new index `start + k` takes
     /// old index `order[k]` (every entry `≥ start`); entries before `start`
     /// stay where they are, and grains left out of `order` are dropped.
+    ///
+    /// Each array is moved once: in place when `order` is ascending (grains
+    /// dropped, the rest closing up: no entry is overwritten before it is
+    /// read), else gathered into a scratch array that then takes its place,
+    /// with the entries before `start` copied along when they are fewer
+    /// than those after (otherwise the gathered ones are copied back).
     pub fn permute_from(&mut self, start: usize, order: &[u32], scratch: &mut PermuteScratch) {
-        fn apply<T: Copy>(v: &mut Vec<T>, start: usize, order: &[u32], tmp: &mut Vec<T>) {
+        #[derive(Clone, Copy)]
+        enum How {
+            InPlace,
+            Swap,
+            CopyBack,
+        }
+        fn apply<T: Copy>(v: &mut Vec<T>, start: usize, order: &[u32], tmp: &mut Vec<T>, how: How) {
             if v.is_empty() {
                 return;
             }
-            tmp.clear();
-            tmp.extend(order.iter().map(|&k| v[k as usize]));
-            v.truncate(start);
-            v.extend_from_slice(tmp);
+            match how {
+                How::InPlace => {
+                    for (q, &k) in order.iter().enumerate() {
+                        v[start + q] = v[k as usize];
+                    }
+                    v.truncate(start + order.len());
+                }
+                How::Swap => {
+                    tmp.clear();
+                    tmp.extend_from_slice(&v[..start]);
+                    tmp.extend(order.iter().map(|&k| v[k as usize]));
+                    std::mem::swap(v, tmp);
+                }
+                How::CopyBack => {
+                    tmp.clear();
+                    tmp.extend(order.iter().map(|&k| v[k as usize]));
+                    v.truncate(start);
+                    v.extend_from_slice(tmp);
+                }
+            }
         }
         debug_assert!(order.iter().all(|&k| k as usize >= start));
+        let how = if order.windows(2).all(|w| w[0] < w[1]) {
+            How::InPlace
+        } else if start <= order.len() {
+            How::Swap
+        } else {
+            How::CopyBack
+        };
         let s = scratch;
-        apply(&mut self.id, start, order, &mut s.u32s);
-        apply(&mut self.kind, start, order, &mut s.kinds);
-        apply(&mut self.species, start, order, &mut s.u8s);
+        apply(&mut self.id, start, order, &mut s.u32s, how);
+        apply(&mut self.kind, start, order, &mut s.kinds, how);
+        apply(&mut self.species, start, order, &mut s.u8s, how);
         for v in [
             &mut self.radius,
             &mut self.mass,
@@ -236,7 +271,7 @@ impl Grains {
             &mut self.prev_alpha,
             &mut self.plane_xi,
         ] {
-            apply(v, start, order, &mut s.reals);
+            apply(v, start, order, &mut s.reals, how);
         }
         for v in [
             &mut self.pos,
@@ -246,7 +281,7 @@ impl Grains {
             &mut self.prev_acc,
             &mut self.body_force,
         ] {
-            apply(v, start, order, &mut s.vecs);
+            apply(v, start, order, &mut s.vecs, how);
         }
     }
 }
@@ -259,4 +294,64 @@ pub struct PermuteScratch {
     u8s: Vec<u8>,
     reals: Vec<Real>,
     vecs: Vec<V2>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Ten grains told apart by every array (ids, positions, masses).
+    fn ten() -> Grains {
+        let inits: Vec<GrainInit> = (0..10)
+            .map(|k| GrainInit {
+                kind: if k % 3 == 0 { Kind::Wall } else { Kind::Jet },
+                species: (k % 2) as u8,
+                pos: V2::new(k as Real, -(k as Real)),
+                vel: V2::new(0.5 * k as Real, 1.0),
+                omega: 0.1 * k as Real,
+                diameter: 1.0 + 0.01 * k as Real,
+                mass: 1.0 + k as Real,
+                body_force: V2::ZERO,
+            })
+            .collect();
+        let mut g = Grains::from_inits(&inits, true);
+        g.restore_rotation();
+        g
+    }
+
+    /// Every way of moving the arrays (in place for an ascending order,
+    /// swapped in or copied back otherwise) gives the grains `order` names.
+    #[test]
+    fn every_reordering_path_gives_the_named_grains() {
+        let cases: [(usize, &[u32]); 4] = [
+            (3, &[3, 5, 6, 9]),             // ascending: in place, grains dropped
+            (2, &[9, 2, 4, 3, 8, 5]),       // prefix shorter: swapped in
+            (7, &[9, 7]),                   // prefix longer: copied back
+            (0, &[4, 0, 1, 2, 3, 5, 6, 7]), // from the start
+        ];
+        for (start, order) in cases {
+            let old = ten();
+            let mut g = old.clone();
+            g.permute_from(start, order, &mut PermuteScratch::default());
+            let names: Vec<usize> = (0..start)
+                .chain(order.iter().map(|&k| k as usize))
+                .collect();
+            assert_eq!(g.len(), names.len());
+            for (q, &k) in names.iter().enumerate() {
+                assert_eq!(g.id[q], old.id[k], "start {start}, order {order:?}");
+                assert_eq!(g.kind[q], old.kind[k]);
+                assert_eq!(g.species[q], old.species[k]);
+                assert_eq!(g.radius[q], old.radius[k]);
+                assert_eq!(g.mass[q], old.mass[k]);
+                assert_eq!(g.pos[q], old.pos[k]);
+                assert_eq!(g.vel[q], old.vel[k]);
+                assert_eq!(g.omega[q], old.omega[k]);
+                assert_eq!(g.prev_omega[q], old.prev_omega[k]);
+            }
+            for v in [&g.plane_xi, &g.angle, &g.alpha, &g.prev_alpha] {
+                assert_eq!(v.len(), names.len());
+            }
+            assert!(g.body_force.is_empty(), "an empty array stays empty");
+        }
+    }
 }

@@ -27,8 +27,11 @@
 
 use crate::dem::grains::{Grains, Kind, PermuteScratch};
 use crate::math::{Real, V2};
+use near::{near_pairs, Probe};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+
+mod near;
 
 /// Most cells along one axis; beyond, cells grow, which keeps the search
 /// correct (a cell is never smaller than the interaction range).
@@ -116,7 +119,8 @@ impl Rows<'_> {
     /// the rest of the same cell and the +x cell (contiguous in the sorted
     /// arrays), then the three cells of the next row (contiguous too). Every
     /// candidate is written and kept by advancing the length, so the loop
-    /// has no unpredictable branch.
+    /// has no unpredictable branch; a jet grain's candidates are tested four
+    /// at a time where the build has AVX2 ([`near_pairs`]).
     fn list(&self, rows: std::ops::Range<usize>, buf: &mut Vec<[u32; 2]>) {
         let Rows {
             grid,
@@ -148,21 +152,29 @@ impl Rows<'_> {
                     (0, 0)
                 };
                 for i in a0..a1 {
-                    // Room for every candidate of grain `i` (per grain, not
+                    // Room for every candidate of grain `i` and the three
+                    // slots `near_pairs` may write beyond (per grain, not
                     // per cell: one crowded cell must not ask for its square).
-                    let most = len + (same_end - i - 1) + (r1 - r0);
+                    let most = len + (same_end - i - 1) + (r1 - r0) + 3;
                     if buf.len() < most {
                         buf.resize(most.max(2 * buf.len()), [0, 0]);
                     }
-                    let pi = pos[i];
-                    let ri_s = rad[i] + skin;
-                    let jet_i = kind[i] == Kind::Jet;
-                    for (j0, j1) in [(i + 1, same_end), (r0, r1)] {
-                        for j in j0..j1 {
-                            let cut = ri_s + rad[j];
-                            let near = (pi - pos[j]).norm2() < cut * cut;
-                            buf[len] = [i as u32, j as u32];
-                            len += (near & (jet_i | (kind[j] == Kind::Jet))) as usize;
+                    let probe = Probe {
+                        i,
+                        pos: pos[i],
+                        reach: rad[i] + skin,
+                    };
+                    for js in [i + 1..same_end, r0..r1] {
+                        if kind[i] == Kind::Jet {
+                            len = near_pairs(probe, pos, rad, js, buf, len);
+                        } else {
+                            // Not between two grains of the target.
+                            for j in js {
+                                let cut = probe.reach + rad[j];
+                                let near = (probe.pos - pos[j]).norm2() < cut * cut;
+                                buf[len] = [i as u32, j as u32];
+                                len += (near & (kind[j] == Kind::Jet)) as usize;
+                            }
                         }
                     }
                 }
