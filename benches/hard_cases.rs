@@ -707,9 +707,15 @@ fn bursts() {
         "Bursts in all {} runs: {}; the largest excursion of any run is {:.2} σ.\n",
         summary.0, summary.1, summary.2
     );
+    // Under a second: every job was already done, from an earlier run.
+    let run = if wall < 1.0 {
+        "`granjet run` found every job already done".to_string()
+    } else {
+        format!("`granjet run` took {wall:.0} s here")
+    };
     let _ = writeln!(
         md,
-        "`granjet run` took {wall:.0} s here (0 s when the jobs were already done), the further seeds {extra_wall:.0} s.\n\nRerun: `nice -n 10 cargo bench --bench hard_cases -- bursts` (runs what is not done, then `granjet reduce` and `granjet figures`, then the further seeds)."
+        "{run}; the further seeds took {extra_wall:.0} s.\n\nRerun: `nice -n 10 cargo bench --bench hard_cases -- bursts` (runs what is not done, then `granjet reduce` and `granjet figures`, then the further seeds)."
     );
     write("results/bench/bursts.md", &md);
 }
