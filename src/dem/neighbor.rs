@@ -389,8 +389,12 @@ impl NeighborList {
         //    cruising grain in a marked cell is measured against the active
         //    grains of its neighbourhood.
         s.active.clear();
-        s.keep.clear();
         s.reach.clear();
+        // The block's kept entries: `0..prefix` (up to its first grain that
+        // left, or that is measured below), then those in `keep`. The prefix
+        // is not written out: on a wide jet it is most of the block.
+        s.keep.clear();
+        let mut prefix = remove.first().map_or(nb0, |&k| (k as usize).min(nb0));
         let mut reach_bounds = Bounds::EMPTY;
         if nb0 > 0 {
             let mut block = Bounds::EMPTY;
@@ -454,8 +458,9 @@ impl NeighborList {
                 .fold(Real::INFINITY, Real::min);
             let behind = least - 1.001 * h * v.norm2().sqrt();
             let first = partition_point(nb0, |k| advance(k) < behind);
+            prefix = prefix.min(first);
             s.keep
-                .extend((0..first).filter(|&k| !s.gone[k]).map(|k| k as u32));
+                .extend((prefix..first).filter(|&k| !s.gone[k]).map(|k| k as u32));
             let skin = self.skin;
             for k in first..nb0 {
                 if s.gone[k] {
@@ -488,18 +493,18 @@ impl NeighborList {
             }
         } else {
             s.keep
-                .extend((0..nb0).filter(|&k| !s.gone[k]).map(|k| k as u32));
+                .extend((prefix..nb0).filter(|&k| !s.gone[k]).map(|k| k as u32));
         }
-        let nb1 = s.keep.len();
+        let nb1 = prefix + s.keep.len();
         // The block's entries before the first one it lost stay in place
-        // (`keep` is ascending, so `keep[q] == q` up to there); the hand-over
-        // takes grains near the front, which is the block's end.
-        let first_lost = s
-            .keep
-            .iter()
-            .enumerate()
-            .position(|(q, &k)| k as usize != q)
-            .unwrap_or(nb1);
+        // (`keep` is ascending, so `keep[q] == prefix + q` up to there); the
+        // hand-over takes grains near the front, which is the block's end.
+        let first_lost = prefix
+            + s.keep
+                .iter()
+                .enumerate()
+                .position(|(q, &k)| k as usize != prefix + q)
+                .unwrap_or(s.keep.len());
         s.active
             .extend((nb0..n).filter(|&k| !s.gone[k]).map(|k| k as u32));
 
@@ -529,7 +534,7 @@ impl NeighborList {
             *slot += 1;
         }
         s.tail.clear();
-        s.tail.extend_from_slice(&s.keep[first_lost..]);
+        s.tail.extend_from_slice(&s.keep[first_lost - prefix..]);
         s.tail.extend_from_slice(&s.order);
         grains.permute_from(first_lost, &s.tail, permute);
         self.cruise.len = nb1 as u32;
