@@ -70,6 +70,17 @@ pub struct NeighborList {
     scratch: Scratch,
 }
 
+/// What a [`NeighborList::rebuild`] tells its caller besides the list.
+#[derive(Clone, Copy, Debug)]
+pub struct Rebuilt {
+    /// The arrays' entries before `from` hold the grains they held before.
+    pub from: usize,
+    /// `[lo, hi]` corners of the box of the block's positions before the
+    /// hand-over, so a box around every grain left in it (NaN corners when a
+    /// position was NaN); `None` without a block.
+    pub block_box: Option<[V2; 2]>,
+}
+
 /// Reusable buffers of a build (never part of the state).
 #[derive(Clone, Debug, Default)]
 struct Scratch {
@@ -93,6 +104,47 @@ struct Scratch {
     by_low: Vec<(u32, Real)>,
     /// Pairs of each run of rows, when they are listed on several threads.
     row_pairs: Vec<Vec<[u32; 2]>>,
+    /// The box of the block's rear, moved with it ([`NeighborList::block_moved`]).
+    rear: Option<Rear>,
+    /// The block's first entry measured for the hand-over at the last build.
+    first_measured: usize,
+}
+
+/// The bounding box of the block's entries `0..end`.
+#[derive(Clone, Copy, Debug)]
+struct Rear {
+    end: usize,
+    bounds: PointBox,
+}
+
+/// The bounding box of some points, and whether one was NaN.
+#[derive(Clone, Copy, Debug)]
+struct PointBox {
+    bounds: Bounds,
+    nan: bool,
+}
+
+impl PointBox {
+    const EMPTY: PointBox = PointBox {
+        bounds: Bounds::EMPTY,
+        nan: false,
+    };
+
+    #[inline]
+    fn add(&mut self, p: V2) {
+        self.bounds.add(p);
+        self.nan |= p.x.is_nan() | p.y.is_nan();
+    }
+
+    /// `[lo, hi]`, or NaN corners (in no box) after a NaN point.
+    fn corners(&self) -> [V2; 2] {
+        let b = &self.bounds;
+        if self.nan {
+            [V2::new(Real::NAN, Real::NAN); 2]
+        } else {
+            [V2::new(b.x0, b.y0), V2::new(b.x1, b.y1)]
+        }
+    }
 }
 
 /// Scratch is not state: it never makes two lists differ.
@@ -202,7 +254,7 @@ fn partition_point(n: usize, pred: impl Fn(usize) -> bool) -> usize {
 }
 
 /// A bounding box that grows point by point.
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, Debug)]
 struct Bounds {
     x0: Real,
     y0: Real,
@@ -327,6 +379,21 @@ impl NeighborList {
         self.builds == 0 || 2.0 * self.drift >= self.skin
     }
 
+    /// The block moved by `dx` (every position `p` became `p + dx`), or, with
+    /// `None`, in some other way. Rounding is monotonic, so the box of the
+    /// moved positions is the moved box: it stays exact.
+    pub fn block_moved(&mut self, dx: Option<V2>) {
+        let s = &mut self.scratch;
+        match (dx, &mut s.rear) {
+            (Some(dx), Some(r)) => {
+                let b = &mut r.bounds.bounds;
+                (b.x0, b.y0, b.x1, b.y1) = (b.x0 + dx.x, b.y0 + dx.y, b.x1 + dx.x, b.y1 + dx.y);
+            }
+            (None, _) => s.rear = None,
+            (Some(_), None) => {}
+        }
+    }
+
     /// Number of cruising grains (the first entries of the arrays).
     pub fn cruising(&self) -> usize {
         self.cruise.len as usize
@@ -348,7 +415,7 @@ impl NeighborList {
         permute: &mut PermuteScratch,
         check_cruise: bool,
         threads: usize,
-    ) {
+    ) -> Rebuilt {
         let s = &mut self.scratch;
         // 1. Histories of touching pairs, by their grains' current indices.
         s.old.clear();
@@ -396,13 +463,39 @@ impl NeighborList {
         s.keep.clear();
         let mut prefix = remove.first().map_or(nb0, |&k| (k as usize).min(nb0));
         let mut reach_bounds = Bounds::EMPTY;
+        let mut block_box = None;
+        // The box of the block's rear, `0..rear.end`: the one kept from an
+        // earlier build while those entries are the same grains, else
+        // measured anew up to some way behind the last build's first
+        // measured entry (the front, past it, is where the block changes).
+        let margin = nb0 / 16 + 256;
+        let end = s.first_measured.min(prefix).saturating_sub(margin);
+        let rear = match s
+            .rear
+            .take()
+            .filter(|r| r.end <= prefix && r.end + margin >= end)
+        {
+            Some(r) => r,
+            None => {
+                let mut r = Rear {
+                    end,
+                    bounds: PointBox::EMPTY,
+                };
+                for &p in &grains.pos[..end] {
+                    r.bounds.add(p);
+                }
+                r
+            }
+        };
         if nb0 > 0 {
-            let mut block = Bounds::EMPTY;
-            for k in 0..nb0 {
+            let mut block = rear.bounds;
+            for k in rear.end..nb0 {
                 if !s.gone[k] {
                     block.add(grains.pos[k]);
                 }
             }
+            block_box = Some(block.corners());
+            let block = block.bounds;
             let near_block = block.widened(h);
             for k in nb0..n {
                 let p = grains.pos[k];
@@ -458,6 +551,7 @@ impl NeighborList {
                 .fold(Real::INFINITY, Real::min);
             let behind = least - 1.001 * h * v.norm2().sqrt();
             let first = partition_point(nb0, |k| advance(k) < behind);
+            s.first_measured = first;
             prefix = prefix.min(first);
             s.keep
                 .extend((prefix..first).filter(|&k| !s.gone[k]).map(|k| k as u32));
@@ -492,6 +586,7 @@ impl NeighborList {
                 }
             }
         } else {
+            s.first_measured = nb0;
             s.keep
                 .extend((prefix..nb0).filter(|&k| !s.gone[k]).map(|k| k as u32));
         }
@@ -636,8 +731,15 @@ impl NeighborList {
                 self.xi.par_extend(self.pairs.par_iter().map(find));
             }
         }
+        // The rear's entries are still the same grains when they all come
+        // before the first one that changed.
+        s.rear = (rear.end <= first_lost && nb1 > 0).then_some(rear);
         self.drift = 0.0;
         self.builds += 1;
+        Rebuilt {
+            from: first_lost,
+            block_box,
+        }
     }
 
     /// Drop the grains whose index is in `remove` (sorted, unique) without a
@@ -650,6 +752,7 @@ impl NeighborList {
         };
         let n = grains.len();
         let s = &mut self.scratch;
+        s.rear = s.rear.filter(|r| r.end <= first as usize);
         // New index of each old one from `first` on (u32::MAX: removed).
         s.order.clear();
         s.cell.clear();

@@ -639,12 +639,14 @@ impl System {
         if self.nlist.stale() {
             self.rebuild::<T>();
         } else if !self.pending_exit.is_empty() {
+            let exits = self.exits.len();
             let remove = self.record_exits();
             self.nlist
                 .remove(&mut self.grains, &remove, &mut self.work.permute);
+            let from = remove.first().map_or(self.grains.len(), |&k| k as usize);
             self.pending_exit = remove;
             self.pending_exit.clear();
-            self.resolve();
+            self.resolve_from(from, exits);
         } else if !self.work.resolved {
             self.resolve();
         }
@@ -674,10 +676,11 @@ impl System {
     }
 
     fn rebuild<T: Tangential>(&mut self) {
+        let exits = self.exits.len();
         let mut remove = self.record_exits();
         let check = self.work.no_skip;
         let threads = self.work.threads;
-        self.nlist.rebuild(
+        let mut built = self.nlist.rebuild(
             &mut self.grains,
             &remove,
             T::ON,
@@ -688,7 +691,7 @@ impl System {
         remove.clear();
         self.pending_exit = remove;
         if self.nlist.builds == 1 && self.form_cruise::<T>() {
-            self.nlist.rebuild(
+            built = self.nlist.rebuild(
                 &mut self.grains,
                 &[],
                 T::ON,
@@ -696,8 +699,12 @@ impl System {
                 check,
                 threads,
             );
+            // Forming the block re-ordered every grain.
+            built.from = 0;
         }
-        self.resolve();
+        self.resolve_from(built.from, exits);
+        // The box of the block before the hand-over holds the block after it.
+        self.work.cruise_box = built.block_box;
     }
 
     /// Put the grains in rigid free flight into the cruising block (at the
@@ -765,6 +772,33 @@ impl System {
         for (k, &id) in g.id.iter().enumerate() {
             w.index_of[id as usize] = k as u32;
         }
+        w.resolved = true;
+        w.cruise_box = None;
+        self.link_indices();
+    }
+
+    /// [`System::resolve`] after a re-ordering that kept the entries before
+    /// `from` in place and deleted only the grains of `exits[exits_before..]`:
+    /// only the map entries of those grains and of the entries from `from` on
+    /// change. The block's box stays valid: the block lost grains at most.
+    fn resolve_from(&mut self, from: usize, exits_before: usize) {
+        if !self.work.resolved {
+            self.resolve();
+            return;
+        }
+        let w = &mut self.work;
+        for e in &self.exits[exits_before..] {
+            w.index_of[e.id as usize] = u32::MAX;
+        }
+        for (k, &id) in self.grains.id.iter().enumerate().skip(from) {
+            w.index_of[id as usize] = k as u32;
+        }
+        self.link_indices();
+    }
+
+    /// The tether and bond indices from the id map.
+    fn link_indices(&mut self) {
+        let w = &mut self.work;
         w.tether_idx.clear();
         w.tether_idx
             .extend(self.tethers.iter().map(|t| w.index_of[t.grain as usize]));
@@ -774,9 +808,7 @@ impl System {
                 .iter()
                 .map(|b| [w.index_of[b.a as usize], w.index_of[b.b as usize]]),
         );
-        w.resolved = true;
         w.par.springs_valid = false;
-        w.cruise_box = None;
     }
 
     /// Array index of a stable id, if the grain is still present.
@@ -913,8 +945,11 @@ impl System {
     /// take, and record those that left as pending exits.
     fn cruise_move(&mut self, k0: usize, dx: V2) -> Moved {
         if k0 == 0 {
+            // No block, or one that moves with the active grains (tests).
+            self.nlist.block_moved(None);
             return Moved::default();
         }
+        self.nlist.block_moved(Some(dx));
         // The move is owed, not made: every position of the block takes the
         // same additions in the same order when it is made (`catch_up`), so
         // the bits are those of moving every step.
