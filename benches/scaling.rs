@@ -40,6 +40,23 @@ fn main() {
         .skip(1)
         .filter(|a| a != "--bench")
         .collect();
+    const FLAGS: [&str; 4] = ["--steps", "--case", "--threads", "--max-r"];
+    const USAGE: &str = "usage: cargo bench --bench scaling -- [--steps N] [--max-r R] \
+                         (all cases, writes results/bench/scaling.{md,csv}), \
+                         or [--case R_JET --threads T --steps N] (one case, prints its CSV row)";
+    for pair in args.chunks(2) {
+        if pair[0] == "--help" || pair[0] == "-h" {
+            println!("{USAGE}");
+            return;
+        }
+        if !FLAGS.contains(&pair[0].as_str()) || pair.len() < 2 {
+            eprintln!(
+                "scaling: unknown or incomplete argument `{}`\n{USAGE}",
+                pair[0]
+            );
+            std::process::exit(2);
+        }
+    }
     let value = |name: &str| {
         args.iter()
             .position(|a| a == name)

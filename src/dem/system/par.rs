@@ -44,15 +44,20 @@ struct Deferred {
 /// Buffers and indices of the multi-threaded step (derived, never state).
 #[derive(Clone, Debug, Default)]
 pub(super) struct Scratch {
-    /// Per grain, the pair chunk of its first pair (`u32::MAX`: none).
+    /// Per grain from `owner_base` on, the pair chunk of its first pair
+    /// (`u32::MAX`: none).
     owner: Vec<u32>,
-    /// `nlist.builds` and chunk length the owners were found for.
-    owner_for: Option<(u64, usize)>,
+    /// The least grain index a pair names.
+    owner_base: usize,
+    /// `nlist.builds`, chunk length and grain count the owners were found for.
+    owner_for: Option<(u64, usize, usize)>,
     /// Per pair chunk, its terms for grains of earlier chunks.
     deferred: Vec<Vec<Deferred>>,
-    /// Per grain, its tethers then its bonds in order, as `s << 1 | sign`
-    /// with `s` an index into `spring_f` (tethers first, then bonds).
+    /// Per active grain (from `spring_base` on), its tethers then its bonds
+    /// in order, as `s << 1 | sign` with `s` an index into `spring_f`
+    /// (tethers first, then bonds).
     spring_start: Vec<u32>,
+    spring_base: usize,
     spring_ent: Vec<u32>,
     spring_f: Vec<V2>,
     cursor: Vec<u32>,
@@ -210,16 +215,25 @@ impl System {
     /// Make the grains' owners (for pair chunks of `pair_len`) and the
     /// spring index current.
     fn index_par(&mut self, pair_len: usize) {
+        let k0 = self.first_active();
         let s = &mut self.work.par;
         let n = self.grains.len();
-        let key = (self.nlist.builds, pair_len);
-        if s.owner_for != Some(key) || s.owner.len() != n {
+        let key = (self.nlist.builds, pair_len, n);
+        if s.owner_for != Some(key) {
+            // Pairs name active grains (and, in tests of the cruising
+            // shortcut, cruising ones): the index starts at the least named.
+            let pairs = &self.nlist.pairs;
+            s.owner_base = pairs
+                .iter()
+                .map(|p| p[0].min(p[1]) as usize)
+                .min()
+                .unwrap_or(n);
             s.owner.clear();
-            s.owner.resize(n, u32::MAX);
-            for (c, chunk) in self.nlist.pairs.chunks(pair_len).enumerate() {
+            s.owner.resize(n - s.owner_base, u32::MAX);
+            for (c, chunk) in pairs.chunks(pair_len).enumerate() {
                 for pr in chunk {
                     for &k in pr {
-                        let o = &mut s.owner[k as usize];
+                        let o = &mut s.owner[k as usize - s.owner_base];
                         if *o == u32::MAX {
                             *o = c as u32;
                         }
@@ -228,7 +242,9 @@ impl System {
             }
             s.owner_for = Some(key);
         }
-        if !s.springs_valid || s.spring_start.len() != n + 1 {
+        if !s.springs_valid || s.spring_base != k0 || s.spring_start.len() != n - k0 + 1 {
+            // Only the active grains `k0..n` read the index.
+            s.spring_base = k0;
             // (spring index, grain, sign) in the serial order: tethers, then bonds.
             let nt = self.tethers.len();
             let ent = self
@@ -245,21 +261,22 @@ impl System {
                         .filter(|(_, &[a, b])| a != u32::MAX && b != u32::MAX)
                         .flat_map(|(b, &[ka, kb])| [(nt + b, ka, 0), (nt + b, kb, 1)]),
                 )
-                .filter(|&(_, k, _)| k != u32::MAX);
+                .filter(|&(_, k, _)| k != u32::MAX && k as usize >= k0);
+            let len = n - k0;
             s.spring_start.clear();
-            s.spring_start.resize(n + 1, 0);
+            s.spring_start.resize(len + 1, 0);
             for (_, k, _) in ent.clone() {
-                s.spring_start[k as usize + 1] += 1;
+                s.spring_start[k as usize - k0 + 1] += 1;
             }
-            for k in 0..n {
+            for k in 0..len {
                 s.spring_start[k + 1] += s.spring_start[k];
             }
             s.cursor.clear();
-            s.cursor.extend_from_slice(&s.spring_start[..n]);
+            s.cursor.extend_from_slice(&s.spring_start[..len]);
             s.spring_ent.clear();
-            s.spring_ent.resize(s.spring_start[n] as usize, 0);
+            s.spring_ent.resize(s.spring_start[len] as usize, 0);
             for (i, k, sign) in ent {
-                let c = &mut s.cursor[k as usize];
+                let c = &mut s.cursor[k as usize - k0];
                 s.spring_ent[*c as usize] = (i as u32) << 1 | sign;
                 *c += 1;
             }
@@ -318,7 +335,7 @@ impl System {
                 omega: &g.omega,
             };
             let rad = &g.radius;
-            let owner = &s.owner;
+            let (owner, owner_base) = (&s.owner, s.owner_base);
             let pairs = &self.nlist.pairs;
             let mut xis = self.nlist.xi.chunks_mut(pair_len);
             let jobs: Vec<_> = pairs
@@ -346,7 +363,7 @@ impl System {
                             continue;
                         };
                         for (side, kk) in [i, j].into_iter().enumerate() {
-                            if owner[kk] == c as u32 {
+                            if owner[kk - owner_base] == c as u32 {
                                 // SAFETY: `kk < n`, and this chunk owns grain `kk`.
                                 unsafe {
                                     let a = acc.at(kk);
@@ -439,7 +456,8 @@ impl System {
                             }
                         }
                     }
-                    let (e0, e1) = (s.spring_start[k] as usize, s.spring_start[k + 1] as usize);
+                    let ks = k - s.spring_base;
+                    let (e0, e1) = (s.spring_start[ks] as usize, s.spring_start[ks + 1] as usize);
                     for &e in &s.spring_ent[e0..e1] {
                         let f = s.spring_f[(e >> 1) as usize];
                         if e & 1 == 0 {
