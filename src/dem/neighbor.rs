@@ -494,6 +494,20 @@ impl NeighborList {
                     block.add(grains.pos[k]);
                 }
             }
+            #[cfg(debug_assertions)]
+            {
+                // The kept rear box is exact: the box of the block measured anew.
+                let mut fresh = PointBox::EMPTY;
+                for k in (0..nb0).filter(|&k| !s.gone[k]) {
+                    fresh.add(grains.pos[k]);
+                }
+                let (a, b) = (block.bounds, fresh.bounds);
+                debug_assert!(
+                    block.nan == fresh.nan
+                        && (block.nan || (a.x0, a.y0, a.x1, a.y1) == (b.x0, b.y0, b.x1, b.y1)),
+                    "block box {block:?}, measured {fresh:?}"
+                );
+            }
             block_box = Some(block.corners());
             let block = block.bounds;
             let near_block = block.widened(h);
