@@ -105,7 +105,28 @@ fn cpu_time() -> f64 {
 }
 
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
+    let args: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| a != "--bench")
+        .collect();
+    const USAGE: &str =
+        "usage: cargo bench --bench accuracy -- [--reuse] [--report-only] [--t-end T] \
+                         (writes results/bench/accuracy.{md,csv,png,svg})";
+    let mut rest = args.iter();
+    while let Some(a) = rest.next() {
+        match a.as_str() {
+            "--help" | "-h" => {
+                println!("{USAGE}");
+                return;
+            }
+            "--reuse" | "--report-only" => {}
+            "--t-end" if rest.next().is_some_and(|v| v.parse::<f64>().is_ok()) => {}
+            _ => {
+                eprintln!("accuracy: unknown or incomplete argument `{a}`\n{USAGE}");
+                std::process::exit(2);
+            }
+        }
+    }
     // `--report-only`: reuse finished runs, run nothing, report the rest as
     // not run (a partial table).
     let report_only = args.iter().any(|a| a == "--report-only");

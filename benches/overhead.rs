@@ -70,6 +70,17 @@ fn main() {
             .unwrap_or_else(|| panic!("--repeats {v}: give a whole number >= 1"));
         args.drain(i..=i + 1);
     }
+    if let Some(a) = args.iter().find(|a| a.starts_with('-')) {
+        let usage =
+            "usage: taskset -c 1 cargo bench --bench overhead -- [--repeats N] [JOB.toml ...] \
+                     (default campaigns/jobs/reference.toml; writes results/bench/overhead.md)";
+        if a == "--help" || a == "-h" {
+            println!("{usage}");
+            return;
+        }
+        eprintln!("overhead: unknown argument `{a}`\n{usage}");
+        std::process::exit(2);
+    }
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
     let jobs: Vec<PathBuf> = if args.is_empty() {
         vec![root.join("campaigns/jobs/reference.toml")]
