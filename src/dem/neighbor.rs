@@ -136,6 +136,14 @@ impl PointBox {
         self.nan |= p.x.is_nan() | p.y.is_nan();
     }
 
+    fn of(pts: &[V2]) -> PointBox {
+        let mut b = PointBox::EMPTY;
+        for &p in pts {
+            b.add(p);
+        }
+        b
+    }
+
     /// `[lo, hi]`, or NaN corners (in no box) after a NaN point.
     fn corners(&self) -> [V2; 2] {
         let b = &self.bounds;
@@ -145,6 +153,12 @@ impl PointBox {
             [V2::new(b.x0, b.y0), V2::new(b.x1, b.y1)]
         }
     }
+}
+
+/// `[lo, hi]` corners of the points' bounding box; NaN corners if a
+/// coordinate is NaN, so that no containment test passes.
+pub fn bounding_box(pts: &[V2]) -> [V2; 2] {
+    PointBox::of(pts).corners()
 }
 
 /// Scratch is not state: it never makes two lists differ.
@@ -476,16 +490,10 @@ impl NeighborList {
             .filter(|r| r.end <= prefix && r.end + margin >= end)
         {
             Some(r) => r,
-            None => {
-                let mut r = Rear {
-                    end,
-                    bounds: PointBox::EMPTY,
-                };
-                for &p in &grains.pos[..end] {
-                    r.bounds.add(p);
-                }
-                r
-            }
+            None => Rear {
+                end,
+                bounds: PointBox::of(&grains.pos[..end]),
+            },
         };
         if nb0 > 0 {
             let mut block = rear.bounds;

@@ -12,7 +12,7 @@ use crate::dem::contact::{
 use crate::dem::exits::{ExitBox, ExitRecord};
 use crate::dem::grains::{Grains, Kind, PermuteScratch};
 use crate::dem::material::Material;
-use crate::dem::neighbor::NeighborList;
+use crate::dem::neighbor::{self, NeighborList};
 use crate::dem::rng::Rng;
 use crate::math::{flat, flat_mut, Real, V2};
 use serde::{Deserialize, Serialize};
@@ -441,25 +441,6 @@ fn owe(block: &mut [V2], dx: V2, count: u32) {
         for _ in 0..count {
             *p += dx;
         }
-    }
-}
-
-/// `[lo, hi]` corners of the points' bounding box; NaN corners if a
-/// coordinate is NaN, so that no containment test passes.
-fn bounding_box(pts: &[V2]) -> [V2; 2] {
-    let mut lo = V2::new(Real::INFINITY, Real::INFINITY);
-    let mut hi = V2::new(Real::NEG_INFINITY, Real::NEG_INFINITY);
-    let mut nan = false;
-    for p in pts {
-        lo = V2::new(lo.x.min(p.x), lo.y.min(p.y));
-        hi = V2::new(hi.x.max(p.x), hi.y.max(p.y));
-        nan |= p.x.is_nan() | p.y.is_nan();
-    }
-    if nan {
-        let n = V2::new(Real::NAN, Real::NAN);
-        [n, n]
-    } else {
-        [lo, hi]
     }
 }
 
@@ -969,7 +950,7 @@ impl System {
                 Some([lo, hi]) => [lo + dx, hi + dx],
                 None => {
                     self.catch_up();
-                    bounding_box(&self.grains.pos[..k0])
+                    neighbor::bounding_box(&self.grains.pos[..k0])
                 }
             };
             self.work.cruise_box = Some([lo, hi]);
