@@ -21,7 +21,7 @@ mod common;
 
 use common::median;
 use granjet::engine::job::{run_job, RunOptions};
-use granjet::engine::run::Outcome;
+use granjet::engine::run::{Outcome, Report};
 use granjet::scene::build::Scene;
 use granjet::scene::job::JobSpec;
 use std::fmt::Write as _;
@@ -42,11 +42,11 @@ fn cpu_seconds() -> f64 {
     (f.get(11).copied().unwrap_or(f64::NAN) + f.get(12).copied().unwrap_or(f64::NAN)) / ticks
 }
 
-/// (wall s, cpu s, grains left) of `f`.
-fn measure(f: impl FnOnce() -> usize) -> (f64, f64, usize) {
+/// (wall s, cpu s, what `f` returns) of `f`.
+fn measure<T>(f: impl FnOnce() -> T) -> (f64, f64, T) {
     let (c0, t0) = (cpu_seconds(), Instant::now());
-    let left = f();
-    (t0.elapsed().as_secs_f64(), cpu_seconds() - c0, left)
+    let out = f();
+    (t0.elapsed().as_secs_f64(), cpu_seconds() - c0, out)
 }
 
 fn spread(v: &[f64]) -> (f64, f64, f64) {
@@ -93,15 +93,20 @@ fn main() {
          `cargo bench --bench overhead` ({}, `PHYSICS_VERSION` {}), pinned to one core with `taskset`. \
          Per repeat, the whole job (`run_job`: frames, telemetry, checkpoints, progress and the in-job \
          measurement at the job's defaults) and the bare DEM core (`System::run` over the same steps of \
-         the same scene), in one process, alternating which goes first. Overhead = job / bare − 1 per repeat pair; min / median / max over {repeats} repeats.\n\n\
-         | job | job wall (s) | bare wall (s) | overhead, wall | overhead, CPU (all threads) |\n\
-         |---|---|---|---|---|\n",
+         the same scene), in one process, alternating which goes first. Against the bare core: job / bare − 1 per repeat pair, \
+         in wall and in CPU time (every thread); these two runs are apart in time and so take the host's drift. In the job's own run: \
+         its CPU time outside the DEM core's steps and outside the in-job measurement (frames, telemetry, checkpoints, \
+         the join, progress, set-up), and the measurement's, each against the DEM core's CPU time in the same run \
+         (thread CPU clocks around the steps and the samples). Min / median / max over {repeats} repeats.\n\n\
+         | job | job wall (s) | bare wall (s) | against bare, wall | against bare, CPU | **engine overhead, in the run** | in-job measurement, in the run |\n\
+         |---|---|---|---|---|---|---|\n",
         granjet::build_info::ENGINE_VERSION,
         granjet::PHYSICS_VERSION
     );
     for job in &jobs {
         let name = job.file_stem().unwrap().to_string_lossy().to_string();
         let (mut jw, mut bw, mut ow, mut oc) = (vec![], vec![], vec![], vec![]);
+        let (mut split, mut meas) = (vec![], vec![]);
         for r in 1..=repeats {
             let dir = work.join(&name);
             let job_run = || {
@@ -116,7 +121,7 @@ fn main() {
                 measure(|| bare(job))
             };
             // Alternate which goes first, so that an order effect cancels.
-            let ((w1, c1, left1), (w2, c2, left2)) = if r % 2 == 1 {
+            let ((w1, c1, job), (w2, c2, left2)) = if r % 2 == 1 {
                 let a = job_run();
                 (a, bare_run())
             } else {
@@ -124,11 +129,23 @@ fn main() {
                 (job_run(), b)
             };
             assert_eq!(
-                left1, left2,
+                job.grains_left, left2,
                 "{name}: the job and the bare run end with different grains"
             );
             eprintln!(
                 "[overhead {name} {r}/{repeats}] job {w1:.2} s ({c1:.2} s CPU), bare {w2:.2} s ({c2:.2} s CPU)"
+            );
+            // The split inside the job's own run: its CPU outside the DEM core's steps and
+            // outside the measurement, against the DEM core's, both from one run.
+            let dem = job
+                .dem_cpu
+                .expect("one thread: the steps run on the job's thread");
+            split.push((c1 - dem - job.measure_cpu) / dem);
+            meas.push(job.measure_cpu / dem);
+            eprintln!(
+                "[overhead {name} {r}/{repeats}] in the job: DEM core {dem:.2} s CPU, measurement {:.2} s, the rest {:.2} s",
+                job.measure_cpu,
+                c1 - dem - job.measure_cpu
             );
             jw.push(w1);
             bw.push(w2);
@@ -150,11 +167,13 @@ fn main() {
         };
         writeln!(
             md,
-            "| `{name}` | {} | {} | {} | {} |",
+            "| `{name}` | {} | {} | {} | {} | {} | {} |",
             secs(&jw),
             secs(&bw),
             pct(&ow),
-            pct(&oc)
+            pct(&oc),
+            pct(&split),
+            pct(&meas)
         )
         .unwrap();
     }
@@ -164,15 +183,15 @@ fn main() {
     eprintln!("wrote {}", out.display());
 }
 
-/// The whole job, as `granjet job` runs it; returns the grains left.
-fn whole_job(job: &Path, dir: &Path) -> usize {
+/// The whole job, as `granjet job` runs it; returns its report.
+fn whole_job(job: &Path, dir: &Path) -> Report {
     let opts = RunOptions {
         quiet: false,
         threads: 1,
         checkpoint_every: None,
     };
     match run_job(job, dir, opts).unwrap_or_else(|e| panic!("{}: {e}", job.display())) {
-        Outcome::Done(Some(r)) => r.grains_left,
+        Outcome::Done(Some(r)) => r,
         other => panic!("{}: unexpected outcome {other:?}", job.display()),
     }
 }

@@ -199,6 +199,13 @@ pub fn run_job(job_path: &Path, out: &Path, opts: RunOptions) -> Result<Outcome>
                 label(&scene.labels, r.max_overlap.ids[1]),
                 r.max_overlap.step
             );
+            let line = match r.dem_cpu {
+                Some(dem) => format!(
+                    "{line}; CPU: DEM core {dem:.2} s, in-job measurement {:.2} s",
+                    r.measure_cpu
+                ),
+                None => line,
+            };
             crate::engine::run::log(out, &line);
             say(line);
         }
@@ -254,12 +261,13 @@ fn label(labels: &[i64], id: u32) -> String {
     }
 }
 
-/// The numerical-health checks after a chunk of steps; an error stops the
-/// job before anything of this state is written.
+/// The numerical-health checks after a chunk of steps, with the mechanical
+/// energy `energy` when it is to be checked; an error stops the job before
+/// anything of this state is written.
 pub(crate) fn health(
     spec: &JobSpec,
     sys: &mut System,
-    check_energy: bool,
+    energy: Option<Real>,
     e_ref: Real,
 ) -> Result<()> {
     // A step too long for the contact makes the integrator unstable; grains
@@ -299,8 +307,8 @@ pub(crate) fn health(
             hint: overlap.into(),
         });
     }
-    if check_energy {
-        let e = sys.energy().total() + sys.energy_exited;
+    if let Some(e) = energy {
+        let e = e + sys.energy_exited;
         let bound = spec.health.energy_growth * e_ref.abs().max(Real::MIN_POSITIVE);
         if e - e_ref > bound {
             return Err(Error::Health {
@@ -447,6 +455,7 @@ pub(crate) fn file_meta(spec: &JobSpec, scene: &Scene) -> FileMeta {
             PrecisionSpec::F64 => Precision::F64,
         },
         deflate_level: spec.output.deflate,
+        flush_each_frame: true,
     }
 }
 

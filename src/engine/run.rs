@@ -14,7 +14,7 @@
 //! renamed into place; on resume the segments from the checkpoint's segment
 //! step on are discarded, so products never hold a frame twice or miss one.
 
-use crate::dem::system::System;
+use crate::dem::system::{Energy, System};
 use crate::engine::job::{exit_table, file_meta, frame, frame_steps, health, layouts};
 use crate::error::{Error, Result};
 use crate::measure::Measurement;
@@ -22,7 +22,7 @@ use crate::scene::build::Scene;
 use crate::scene::job::JobSpec;
 use crate::store::checkpoint::{CheckpointDir, CheckpointError, Header, FORMAT_VERSION};
 use crate::store::fault::{Resume, StorageFailure};
-use crate::store::h5md::{read_frames, FrameSink, H5mdError, H5mdWriter};
+use crate::store::h5md::{read_frames, FileMeta, FrameSink, H5mdError, H5mdWriter};
 use crate::store::telemetry::{self, CheckpointMsg, EnergyMsg, GrainsMsg, TelemetryWriter, TgMsg};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
@@ -77,6 +77,29 @@ pub struct Report {
     pub exits: usize,
     /// Grains left.
     pub grains_left: usize,
+    /// CPU seconds this run spent in the DEM core's steps, when they ran on the job's own
+    /// thread (no thread pool): with [`Report::measure_cpu`], what the engine's overhead is
+    /// measured against (`benches/overhead.rs`). A wall-clock figure, never stored in a
+    /// product.
+    pub dem_cpu: Option<f64>,
+    /// CPU seconds this run spent in the in-job measurement (the meshes' samples).
+    pub measure_cpu: f64,
+}
+
+/// CPU seconds the calling thread has used.
+fn thread_cpu() -> f64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid timespec to write into; the clock id is a constant the
+    // kernel knows.
+    let ok = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) } == 0;
+    if ok {
+        ts.tv_sec as f64 + 1e-9 * ts.tv_nsec as f64
+    } else {
+        f64::NAN
+    }
 }
 
 /// Everything the runner needs besides the job itself.
@@ -521,15 +544,22 @@ fn run_job_dir(spec: &JobSpec, scene: &Scene, ctx: &RunContext) -> Result<Outcom
             }
         }
     }
-    let meta = file_meta(spec, scene);
     let sys_dt = st.system.dt;
     let steps = scene.steps;
     let check_every = ((spec.health.check_interval / sys_dt).round() as u64).max(1);
     let ck_every = ((spec.output.checkpoint_interval / sys_dt).round() as u64).max(1);
     let dissipative = st.system.material.eta_n > 0.0 || st.system.material.mu_p > 0.0;
 
+    // A segment is joined into `frames.h5` (which takes the parameters) once finished, and
+    // thrown away when the job dies before its next checkpoint: it needs neither the
+    // parameters nor a flush after every frame (`close` finishes and fsyncs it).
+    let seg_meta = FileMeta {
+        parameters: serde_json::Value::Null,
+        flush_each_frame: false,
+        ..file_meta(spec, scene)
+    };
     let open = |k: u64| -> Result<(FrameSink, TelemetryWriter)> {
-        let f = FrameSink::spawn(segment(dir, "frames", k), meta.clone(), layouts.clone())
+        let f = FrameSink::spawn(segment(dir, "frames", k), seg_meta.clone(), layouts.clone())
             .map_err(h5_at("create the frames segment"))?;
         let t = TelemetryWriter::create(&segment(dir, "telemetry", k))
             .map_err(tel_at("create the telemetry segment"))?;
@@ -555,6 +585,8 @@ fn run_job_dir(spec: &JobSpec, scene: &Scene, ctx: &RunContext) -> Result<Outcom
     };
     let mut out = Some(open(st.checkpointed_at)?);
     let mut last_checkpoint = std::time::Instant::now();
+    let mut known_energy: Option<(u64, Energy)> = None;
+    let (mut dem_cpu, mut measure_cpu, mut pooled) = (0.0, 0.0, false);
     loop {
         let (sink, tel) = out.as_mut().expect("segment open");
         let sys = &mut st.system;
@@ -564,10 +596,23 @@ fn run_job_dir(spec: &JobSpec, scene: &Scene, ctx: &RunContext) -> Result<Outcom
                 .map_err(h5_at("write the frames segment"))?;
             st.next_frame += 1;
         }
+        // The telemetry before the measurement: the measurement's pass brings the pair
+        // list up to date, which can hand grains to the exits, and the energy of this step
+        // is the one the health check took right after the steps.
+        if sys.step >= st.next_telemetry {
+            let e = match known_energy.take() {
+                Some((step, e)) if step == sys.step => e,
+                _ => sys.energy(),
+            };
+            telemetry_at(sys, &e, st.e_ref, tel)?;
+            st.next_telemetry = (sys.step / check_every + 1) * check_every;
+        }
         if let Some(m) = st.measure.as_mut() {
             if m.next_time() <= spec.run.t_end && m.next_step(sys.t0, sys_dt) == sys.step {
+                let c0 = thread_cpu();
                 let contacts = sys.contact_forces();
                 let p = m.sample(&sys.grains, &contacts);
+                measure_cpu += thread_cpu() - c0;
                 if p.n > 0 {
                     tel.tg_center(&TgMsg {
                         t: p.t,
@@ -578,10 +623,6 @@ fn run_job_dir(spec: &JobSpec, scene: &Scene, ctx: &RunContext) -> Result<Outcom
                     .map_err(tel_at("write the telemetry segment"))?;
                 }
             }
-        }
-        if sys.step >= st.next_telemetry {
-            telemetry_at(sys, st.e_ref, tel)?;
-            st.next_telemetry = (sys.step / check_every + 1) * check_every;
         }
         let step = sys.step;
         let at_end = step >= steps;
@@ -660,13 +701,16 @@ fn run_job_dir(spec: &JobSpec, scene: &Scene, ctx: &RunContext) -> Result<Outcom
         }
         let n = target - sys.step;
         st.grain_steps += n * sys.grains.len() as u64;
-        sys.run_on(n, crate::engine::job::JobPool::for_system(ctx.pool, sys));
-        if let Err(e) = health(
-            spec,
-            sys,
-            dissipative && sys.step % check_every == 0,
-            st.e_ref,
-        ) {
+        let pool = crate::engine::job::JobPool::for_system(ctx.pool, sys);
+        pooled |= pool.is_some_and(|p| p.current_num_threads() > 1);
+        let c0 = thread_cpu();
+        sys.run_on(n, pool);
+        dem_cpu += thread_cpu() - c0;
+        // The energy check's pass, kept for the telemetry of the same step.
+        known_energy =
+            (dissipative && sys.step % check_every == 0).then(|| (sys.step, sys.energy()));
+        let total = known_energy.as_ref().map(|(_, e)| e.total());
+        if let Err(e) = health(spec, sys, total, st.e_ref) {
             let _ = write_atomic(&dir.join("FAILED"), format!("{e}\n").as_bytes());
             return Err(e);
         }
@@ -681,6 +725,8 @@ fn run_job_dir(spec: &JobSpec, scene: &Scene, ctx: &RunContext) -> Result<Outcom
         max_overlap: sys.monitor.max_overlap,
         exits: sys.exits.len(),
         grains_left: sys.grains.len(),
+        dem_cpu: (!pooled).then_some(dem_cpu),
+        measure_cpu,
     })))
 }
 
@@ -776,10 +822,10 @@ fn fresh_state(spec: &JobSpec, scene: &Scene) -> JobState {
     }
 }
 
-/// Energy budget and grain counts; `dissipated` is what the initial energy
-/// lost beyond what left at the exits.
-fn telemetry_at(sys: &mut System, e_ref: f64, tel: &mut TelemetryWriter) -> Result<()> {
-    let e = sys.energy();
+/// Writes the energy budget `e` (of `sys` now) and the grain counts to the
+/// telemetry; `dissipated` is what the initial energy lost beyond what left at
+/// the exits.
+fn telemetry_at(sys: &System, e: &Energy, e_ref: f64, tel: &mut TelemetryWriter) -> Result<()> {
     let (t, step) = (sys.time(), sys.step);
     tel.energy(&EnergyMsg {
         t,
@@ -822,9 +868,7 @@ fn finish_products(
     let joined = (|| -> std::result::Result<(), H5mdError> {
         let mut w = H5mdWriter::create(&tmp, &file_meta(spec, scene), layouts.to_vec())?;
         for (_, p) in segments(dir, "frames") {
-            for f in read_frames(&p, layouts)? {
-                w.write_frame(&f)?;
-            }
+            w.append_file(&p, layouts)?;
         }
         w.write_table(&exit_table(&st.system, &scene.labels))?;
         if let Some(m) = &st.measure {

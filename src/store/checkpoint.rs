@@ -2,8 +2,9 @@
 //!
 //! A checkpoint is the whole state of a job, any serde-serializable value, written to a
 //! file of its own. [`CheckpointDir`] writes them atomically (temp file, fsync, rename,
-//! fsync of the directory), keeps the last two, detects damage with a SHA-256 over the whole
-//! file, and falls back to the previous checkpoint when the newest one is damaged.
+//! fsync of the directory), keeps the last two, detects damage with a checksum over the
+//! whole file (XXH3-128), and falls back to the previous checkpoint when the newest one is
+//! damaged.
 //!
 //! # File names
 //!
@@ -27,13 +28,17 @@
 //! 28      n     job_id                UTF-8
 //! 28+n    8     payload length m      u64
 //! 36+n    m     payload               bincode 2, standard config, of the state via serde
-//! 36+n+m  32    SHA-256 of bytes [0, 36+n+m)
+//! 36+n+m  16    XXH3-128 of bytes [0, 36+n+m), as a little-endian u128
 //! ```
 //!
-//! The magic, the four header fields up to and including `job_id`, and the trailing SHA-256
+//! The magic, the four header fields up to and including `job_id`, and the trailing checksum
 //! over everything before it are the part every format version keeps, so that a checkpoint
 //! of another format version is still recognised as intact and reported as
-//! [`CheckpointError::Incompatible`] rather than as damaged.
+//! [`CheckpointError::Incompatible`] rather than as damaged. The checksum is a SHA-256
+//! (32 bytes) in format versions 1 to 3 and an XXH3-128 from version 4 on: at about 77 MB/s
+//! on a core without SHA instructions, the SHA-256 of a 512 000-grain state (45 MB) took
+//! 0.6 s, some 5 % of the simulated time between two checkpoints. Damage to detect here is
+//! a torn or altered file, not an adversary, and XXH3 reads many GB/s.
 //!
 //! # Reading
 //!
@@ -66,7 +71,11 @@ pub struct Header {
 }
 
 /// Current on-disk format version.
-pub const FORMAT_VERSION: u32 = 3;
+pub const FORMAT_VERSION: u32 = 4;
+
+/// The first format version whose checksum is an XXH3-128 (the versions before it end
+/// with a SHA-256).
+const FIRST_XXH3_VERSION: u32 = 4;
 
 /// The eight bytes every checkpoint file starts with.
 pub const MAGIC: [u8; 8] = *b"GJCKPT\0\x01";
@@ -80,8 +89,24 @@ pub const DECODE_LIMIT: usize = if (usize::MAX as u64) >= (1u64 << 36) {
     isize::MAX as usize
 };
 
-/// Length of the SHA-256 trailer.
-const CHECKSUM_LEN: usize = 32;
+/// Length of the checksum trailer of a file of format version `version`.
+fn checksum_len(version: u32) -> usize {
+    if version < FIRST_XXH3_VERSION {
+        32
+    } else {
+        16
+    }
+}
+
+/// The checksum trailer of a file of format version `version` whose bytes before it are
+/// `body`.
+fn checksum(version: u32, body: &[u8]) -> Vec<u8> {
+    if version < FIRST_XXH3_VERSION {
+        Sha256::digest(body).to_vec()
+    } else {
+        xxhash_rust::xxh3::xxh3_128(body).to_le_bytes().to_vec()
+    }
+}
 /// Prefix and suffix of a checkpoint's file name.
 const NAME_PREFIX: &str = "ckpt-";
 const NAME_SUFFIX: &str = ".bin";
@@ -456,7 +481,8 @@ fn encode_container(header: &Header, payload: &[u8]) -> Result<Vec<u8>, String> 
             u32::MAX
         )
     })?;
-    let mut out = Vec::with_capacity(8 + 4 + 4 + 8 + 4 + job.len() + 8 + payload.len() + 32);
+    let trailer = checksum_len(header.format_version);
+    let mut out = Vec::with_capacity(8 + 4 + 4 + 8 + 4 + job.len() + 8 + payload.len() + trailer);
     out.extend_from_slice(&MAGIC);
     out.extend_from_slice(&header.format_version.to_le_bytes());
     out.extend_from_slice(&header.physics_version.to_le_bytes());
@@ -465,8 +491,8 @@ fn encode_container(header: &Header, payload: &[u8]) -> Result<Vec<u8>, String> 
     out.extend_from_slice(job);
     out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
     out.extend_from_slice(payload);
-    let digest = Sha256::digest(&out);
-    out.extend_from_slice(&digest);
+    let sum = checksum(header.format_version, &out);
+    out.extend_from_slice(&sum);
     Ok(out)
 }
 
@@ -544,6 +570,7 @@ fn parse_container(bytes: &[u8]) -> Result<(Header, Option<&[u8]>), String> {
         step,
     };
 
+    let sum_len = checksum_len(format_version);
     let payload = if format_version == FORMAT_VERSION {
         let payload_len = cur.u64("payload length")?;
         let left = cur.remaining();
@@ -557,35 +584,36 @@ fn parse_container(bytes: &[u8]) -> Result<(Header, Option<&[u8]>), String> {
         // Fits: it is at most `left`, a usize.
         let payload = cur.take(payload_len as usize, "payload")?;
         let trailer = cur.remaining();
-        if trailer < CHECKSUM_LEN {
+        if trailer < sum_len {
             return Err(format!(
-                "truncated: {trailer} of the {CHECKSUM_LEN} checksum bytes are present after \
+                "truncated: {trailer} of the {sum_len} checksum bytes are present after \
                  the payload (the file is {} bytes)",
                 bytes.len()
             ));
         }
-        if trailer > CHECKSUM_LEN {
+        if trailer > sum_len {
             return Err(format!(
                 "{} unexpected bytes after the checksum (damaged length field?)",
-                trailer - CHECKSUM_LEN
+                trailer - sum_len
             ));
         }
         Some(payload)
     } else {
-        if cur.remaining() < CHECKSUM_LEN {
+        if cur.remaining() < sum_len {
             return Err(format!(
-                "truncated: no room for the {CHECKSUM_LEN}-byte checksum (the file is {} bytes)",
+                "truncated: no room for the {sum_len}-byte checksum (the file is {} bytes)",
                 bytes.len()
             ));
         }
         None
     };
 
-    let (body, stored) = bytes.split_at(bytes.len() - CHECKSUM_LEN);
-    let digest = Sha256::digest(body);
-    if digest.as_slice() != stored {
+    let (body, stored) = bytes.split_at(bytes.len() - sum_len);
+    if checksum(format_version, body) != stored {
+        let name = if sum_len == 32 { "SHA-256" } else { "XXH3-128" };
         return Err(format!(
-            "SHA-256 mismatch over the first {} bytes: the file was altered or partly written",
+            "{name} checksum mismatch over the first {} bytes: the file was altered or \
+             partly written",
             body.len()
         ));
     }
@@ -747,10 +775,10 @@ mod tests {
         let m = payload.len();
         assert_eq!(&bytes[28 + n..36 + n], &(m as u64).to_le_bytes());
         assert_eq!(&bytes[36 + n..36 + n + m], &payload[..]);
-        assert_eq!(bytes.len(), 36 + n + m + 32);
+        assert_eq!(bytes.len(), 36 + n + m + 16);
         assert_eq!(
             &bytes[36 + n + m..],
-            Sha256::digest(&bytes[..36 + n + m]).as_slice()
+            xxhash_rust::xxh3::xxh3_128(&bytes[..36 + n + m]).to_le_bytes()
         );
     }
 
@@ -915,7 +943,7 @@ mod tests {
         match dir.load_latest::<State>(PHYS, JOB) {
             Err(CheckpointError::Corrupt { path, reason }) => {
                 assert_eq!(path, p2);
-                assert!(reason.contains("SHA-256"), "{reason}");
+                assert!(reason.contains("XXH3-128 checksum mismatch"), "{reason}");
             }
             other => panic!("expected Corrupt, got {other:?}"),
         }
@@ -978,6 +1006,30 @@ mod tests {
             Err(CheckpointError::Incompatible { found, .. }) => assert_eq!(found, future),
             other => panic!("expected Incompatible, got {other:?}"),
         }
+        // An intact file of a format before the XXH3 checksum (its trailer a SHA-256):
+        // recognised as well; the same file with one byte flipped is damage, found by the
+        // SHA-256.
+        let old = Header {
+            format_version: FIRST_XXH3_VERSION - 1,
+            ..header(400)
+        };
+        let bytes = encode_container(&old, b"an older format's payload").unwrap();
+        let n = bytes.len();
+        assert_eq!(
+            &bytes[n - 32..],
+            Sha256::digest(&bytes[..n - 32]).as_slice()
+        );
+        fs::write(dir.path_of(400), &bytes).unwrap();
+        match dir.load_latest::<State>(PHYS, JOB) {
+            Err(CheckpointError::Incompatible { found, .. }) => assert_eq!(found, old),
+            other => panic!("expected Incompatible, got {other:?}"),
+        }
+        let mut bad = bytes.clone();
+        bad[n - 40] ^= 1;
+        let why = decode_checkpoint::<State>(&bad, 400, PHYS, JOB)
+            .err()
+            .unwrap();
+        assert!(why.contains("SHA-256 checksum mismatch"), "{why}");
         // Writing with a foreign format version is refused.
         let err = dir.write(&future, &state(0)).unwrap_err();
         assert!(

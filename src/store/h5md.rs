@@ -157,6 +157,10 @@ pub struct FileMeta {
     /// range for trajectories: higher levels cost time for little gain). The shuffle filter
     /// runs before it.
     pub deflate_level: u8,
+    /// Flush the file after every frame, so that a run that dies later leaves it readable
+    /// with every frame before. A file that is thrown away when its writer dies (a job's
+    /// segment past its last checkpoint) does without: it is flushed when it is finished.
+    pub flush_each_frame: bool,
 }
 
 /// One group's data at one frame: arrays indexed by slot, all of length `slots`.
@@ -270,6 +274,21 @@ struct GroupHandles {
     velocity: Element,
     id: Element,
     extra: Vec<Element>,
+    /// Names of the extra elements, in the order of `extra`.
+    extra_names: Vec<String>,
+}
+
+impl GroupHandles {
+    /// Every time-dependent element with its name.
+    fn elements(&self) -> impl Iterator<Item = (&str, &Element)> {
+        [
+            ("id", &self.id),
+            ("position", &self.position),
+            ("velocity", &self.velocity),
+        ]
+        .into_iter()
+        .chain(self.extra_names.iter().map(String::as_str).zip(&self.extra))
+    }
 }
 
 /// Reused buffers for one frame's masked copies.
@@ -281,6 +300,62 @@ struct Scratch {
     ids: Vec<i64>,
 }
 
+/// One stored chunk of a dataset: where it starts, which filters it skipped, its bytes.
+struct StoredChunk {
+    offset: Vec<u64>,
+    mask: u32,
+    size: usize,
+}
+
+/// The frames of a file that [`H5mdWriter::append_file`] copies chunk by chunk: their steps
+/// and times, and per group, per element (in [`GroupHandles::elements`] order) the `value`
+/// dataset and its stored chunks.
+struct RawCopy {
+    steps: Vec<i64>,
+    times: Vec<f64>,
+    sources: Vec<Vec<(Dataset, Vec<StoredChunk>)>>,
+}
+
+/// Reads the stored bytes of the chunk at `offset` into `buf` (as long as the chunk) and
+/// its filter mask into `mask`.
+fn read_chunk(ds: &Dataset, offset: &[u64], mask: &mut u32, buf: &mut [u8]) -> hdf5::Result<()> {
+    // SAFETY: `offset` has one entry per axis of `ds` (it came from the chunk's own
+    // record) and `buf` is as long as the stored chunk (its recorded size).
+    let code = hdf5::sync::sync(|| unsafe {
+        hdf5_sys::h5d::H5Dread_chunk(
+            ds.id(),
+            hdf5_sys::h5p::H5P_DEFAULT,
+            offset.as_ptr(),
+            mask,
+            buf.as_mut_ptr().cast(),
+        )
+    });
+    if code < 0 {
+        return Err(format!("cannot read the stored chunk at {offset:?}").into());
+    }
+    Ok(())
+}
+
+/// Writes `bytes` as the stored chunk at `offset`, with filter mask `mask`.
+fn write_chunk(ds: &Dataset, offset: &[u64], mask: u32, bytes: &[u8]) -> hdf5::Result<()> {
+    // SAFETY: `offset` has one entry per axis of `ds` (a copy of a chunk's record of a
+    // dataset of the same shape) and HDF5 reads `bytes.len()` bytes from `bytes`.
+    let code = hdf5::sync::sync(|| unsafe {
+        hdf5_sys::h5d::H5Dwrite_chunk(
+            ds.id(),
+            hdf5_sys::h5p::H5P_DEFAULT,
+            mask,
+            offset.as_ptr(),
+            bytes.len(),
+            bytes.as_ptr().cast(),
+        )
+    });
+    if code < 0 {
+        return Err(format!("cannot write the stored chunk at {offset:?}").into());
+    }
+    Ok(())
+}
+
 /// Writes one H5MD 1.1 file: the static structure at creation, then frames and tables.
 ///
 /// HDF5 serialises all its calls behind one global lock; use one writer per file from one
@@ -290,6 +365,7 @@ pub struct H5mdWriter {
     file: File,
     precision: Precision,
     deflate_level: u8,
+    flush_each_frame: bool,
     observables: Group,
     groups: Vec<GroupHandles>,
     frames: usize,
@@ -369,6 +445,7 @@ impl H5mdWriter {
             file,
             precision: meta.precision,
             deflate_level: meta.deflate_level,
+            flush_each_frame: meta.flush_each_frame,
             observables,
             groups,
             frames: 0,
@@ -529,8 +606,9 @@ impl H5mdWriter {
                 elem.value.write_slice(&s.scalar[..], sel)?;
             }
         }
-        // Flush per frame: a run that dies later leaves a readable file.
-        self.file.flush()?;
+        if self.flush_each_frame {
+            self.file.flush()?;
+        }
         Ok(())
     }
 
@@ -616,6 +694,166 @@ impl H5mdWriter {
         Ok(())
     }
 
+    /// Append every frame of `path`, a file this module wrote with the same layouts and
+    /// storage (precision, deflate level): the joining of segment files.
+    ///
+    /// The stored (compressed) chunks are copied as they are, neither decoded nor encoded
+    /// again, so the frames keep their bits. A file whose storage differs in any way (element
+    /// type, chunk shape, filters, shape, steps that do not follow this file's) is read and
+    /// written frame by frame instead, with [`read_frames`] and [`H5mdWriter::write_frame`]
+    /// and their checks and errors.
+    ///
+    /// # Errors
+    ///
+    /// Those of [`read_frames`] and [`H5mdWriter::write_frame`]; [`H5mdError::Hdf5`] naming
+    /// `path` when a stored chunk cannot be read, naming this file (which is then poisoned)
+    /// when one cannot be written.
+    pub fn append_file(&mut self, path: &Path, layouts: &[GroupLayout]) -> Result<(), H5mdError> {
+        if self.poisoned {
+            return Err(H5mdError::Poisoned {
+                path: self.path.clone(),
+            });
+        }
+        let at = |source: hdf5::Error| H5mdError::Hdf5 {
+            path: path.to_path_buf(),
+            source,
+        };
+        let file = File::open(path).map_err(at)?;
+        let Some(copy) = self.raw_copy_plan(&file) else {
+            drop(file);
+            for f in read_frames(path, layouts)? {
+                self.write_frame(&f)?;
+            }
+            return Ok(());
+        };
+        if let Err((in_source, e)) = self.copy_rows(&copy) {
+            // Rows may be half written: this file takes no more data.
+            self.poisoned = true;
+            return Err(e.at(if in_source { path } else { &self.path }));
+        }
+        self.frames += copy.steps.len();
+        if let (Some(&step), Some(&time)) = (copy.steps.last(), copy.times.last()) {
+            self.last = Some((step, time));
+        }
+        Ok(())
+    }
+
+    /// Copies the frames of `copy` after this file's, frame by frame: every element's row,
+    /// then its chunks in the order of their offsets, then a flush as `write_frame` makes. The
+    /// calls do not depend on how the frames were split into files, so neither do the
+    /// joined file's bytes. An error says whether it is the source file's (`true`).
+    fn copy_rows(&self, copy: &RawCopy) -> Result<(), (bool, Fail)> {
+        let own = |e: hdf5::Error| (false, Fail::Hdf5(e));
+        let mut buf = Vec::new();
+        let mut next = vec![0usize; copy.sources.iter().map(Vec::len).sum()];
+        for r in 0..copy.steps.len() {
+            let row = self.frames + r;
+            let mut e = 0;
+            for (g, sources) in self.groups.iter().zip(&copy.sources) {
+                for ((_, elem), (value, chunks)) in g.elements().zip(sources) {
+                    elem.grow(row, &copy.steps[r..=r], &copy.times[r..=r])
+                        .map_err(|f| (false, f))?;
+                    while let Some(c) = chunks.get(next[e]).filter(|c| c.offset[0] == r as u64) {
+                        buf.resize(c.size, 0);
+                        let mut mask = c.mask;
+                        read_chunk(value, &c.offset, &mut mask, &mut buf)
+                            .map_err(|f| (true, Fail::Hdf5(f)))?;
+                        let mut to = c.offset.clone();
+                        to[0] = row as u64;
+                        write_chunk(&elem.value, &to, mask, &buf).map_err(own)?;
+                        next[e] += 1;
+                    }
+                    e += 1;
+                }
+            }
+            if self.flush_each_frame {
+                self.file.flush().map_err(own)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// What [`H5mdWriter::append_file`] copies from `file` chunk by chunk, or `None` when
+    /// the file's storage differs from this file's in any way.
+    fn raw_copy_plan(&self, file: &File) -> Option<RawCopy> {
+        let first = self.groups.first()?;
+        let base = |g: &GroupHandles, e: &str| format!("particles/{}/{e}", g.name);
+        let steps: Vec<i64> = file
+            .dataset(&format!("{}/step", base(first, "position")))
+            .and_then(|d| d.read_raw())
+            .ok()?;
+        let times: Vec<f64> = file
+            .dataset(&format!("{}/time", base(first, "position")))
+            .and_then(|d| d.read_raw())
+            .ok()?;
+        // The frames' own rules (see `check_frame`): steps increase, times are finite and
+        // do not decrease, from this file's last frame on.
+        if steps.len() != times.len() {
+            return None;
+        }
+        let mut last = self.last;
+        for (&step, &time) in steps.iter().zip(&times) {
+            let follows = last.is_none_or(|(s, t)| step > s && time >= t);
+            if !(time.is_finite() && follows) {
+                return None;
+            }
+            last = Some((step, time));
+        }
+        let mut sources = Vec::with_capacity(self.groups.len());
+        for g in &self.groups {
+            let mut elements = Vec::new();
+            for (name, elem) in g.elements() {
+                let path = base(g, name);
+                let series = |what: &str| file.dataset(&format!("{path}/{what}")).ok();
+                let step: Vec<i64> = series("step")?.read_raw().ok()?;
+                let time: Vec<f64> = series("time")?.read_raw().ok()?;
+                let same_times = time.len() == times.len()
+                    && time
+                        .iter()
+                        .zip(&times)
+                        .all(|(a, b)| a.to_bits() == b.to_bits());
+                if step != steps || !same_times {
+                    return None;
+                }
+                let value = file.dataset(&format!("{path}/value")).ok()?;
+                let mut shape = vec![steps.len()];
+                shape.extend_from_slice(&elem.tail);
+                let alike = value.shape() == shape
+                    && value.chunk() == elem.value.chunk()
+                    && value.filters() == elem.value.filters()
+                    && value.dtype().ok()? == elem.value.dtype().ok()?;
+                if !alike {
+                    return None;
+                }
+                let per_row = g.slots.div_ceil(CHUNK_SLOTS);
+                let count = value.num_chunks()?;
+                if count != steps.len() * per_row {
+                    return None;
+                }
+                let mut chunks = Vec::with_capacity(count);
+                for k in 0..count {
+                    let info = value.chunk_info(k)?;
+                    if info.addr == hdf5_sys::h5::HADDR_UNDEF || info.size == 0 {
+                        return None;
+                    }
+                    chunks.push(StoredChunk {
+                        offset: info.offset,
+                        mask: info.filter_mask,
+                        size: usize::try_from(info.size).ok()?,
+                    });
+                }
+                chunks.sort_by(|a, b| a.offset.cmp(&b.offset));
+                elements.push((value, chunks));
+            }
+            sources.push(elements);
+        }
+        Some(RawCopy {
+            steps,
+            times,
+            sources,
+        })
+    }
+
     /// Flush and close the file.
     ///
     /// # Errors
@@ -695,17 +933,24 @@ impl Element {
     /// Grows the element by row `row`, writes its step and time, and returns the selection
     /// of that row in `value`, for the caller to write the data into.
     fn begin_row(&self, row: usize, step: i64, time: f64) -> R<Selection> {
-        let n = row + 1;
-        self.step.resize(n)?;
-        self.step.write_slice(&[step][..], row..n)?;
-        self.time.resize(n)?;
-        self.time.write_slice(&[time][..], row..n)?;
-        let mut shape = vec![n];
-        shape.extend_from_slice(&self.tail);
-        self.value.resize(shape)?;
+        self.grow(row, &[step], &[time])?;
         let mut sel = vec![SliceOrIndex::Index(row)];
         sel.extend(self.tail.iter().map(|_| SliceOrIndex::from(..)));
         Ok(Selection::from(Hyperslab::from(sel)))
+    }
+
+    /// Grows the element to hold rows `row..row + steps.len()` and writes their steps
+    /// and times (`times` as long as `steps`); the values are the caller's to write.
+    fn grow(&self, row: usize, steps: &[i64], times: &[f64]) -> R<()> {
+        let n = row + steps.len();
+        self.step.resize(n)?;
+        self.step.write_slice(steps, row..n)?;
+        self.time.resize(n)?;
+        self.time.write_slice(times, row..n)?;
+        let mut shape = vec![n];
+        shape.extend_from_slice(&self.tail);
+        self.value.resize(shape)?;
+        Ok(())
     }
 }
 
@@ -800,6 +1045,7 @@ fn create_particle_group(
         velocity,
         id,
         extra,
+        extra_names: layout.extra.clone(),
     })
 }
 
@@ -1450,6 +1696,7 @@ mod tests {
             }),
             precision,
             deflate_level: 3,
+            flush_each_frame: true,
         }
     }
 
@@ -2024,6 +2271,112 @@ mod tests {
         let mut extra = layouts();
         extra[1].extra = vec!["angular_velocity".to_owned()];
         assert!(read_frames(&path, &extra).is_err());
+    }
+
+    /// `layouts()` with a third group wider than one chunk, and frame `k` of it.
+    fn wide() -> (Vec<GroupLayout>, impl Fn(usize) -> Frame) {
+        let n = CHUNK_SLOTS + 5;
+        let mut l = layouts();
+        l.push(GroupLayout {
+            name: "many".to_owned(),
+            slots: n,
+            species: vec![0; n],
+            diameter: vec![1.0; n],
+            mass: vec![1.0; n],
+            extra: vec![],
+        });
+        let f = move |k: usize| {
+            let mut f = frame(k);
+            let kf = k as f64;
+            f.groups.push(GroupFrame {
+                id: (0..n as i64)
+                    .map(|i| if i % 7 == k as i64 { -1 } else { i })
+                    .collect(),
+                position: (0..n)
+                    .map(|i| [(i as f64).sqrt() + kf, -kf / 3.0])
+                    .collect(),
+                velocity: (0..n).map(|i| [1.0 / (i as f64 + 1.0), kf]).collect(),
+                extra: vec![],
+            });
+            f
+        };
+        (l, f)
+    }
+
+    #[test]
+    fn joined_files_keep_every_frame_bit_for_bit() {
+        let dir = tempfile::tempdir().unwrap();
+        let (l, f) = wide();
+        for precision in [Precision::F32, Precision::F64] {
+            let m = meta(precision);
+            let write = |name: &str, ks: std::ops::Range<usize>, m: &FileMeta| {
+                let p = dir.path().join(name);
+                let mut w = H5mdWriter::create(&p, m, l.clone()).unwrap();
+                for k in ks {
+                    w.write_frame(&f(k)).unwrap();
+                }
+                w.finish().unwrap();
+                p
+            };
+            let whole = write("whole.h5", 0..4, &m);
+            let a = write("a.h5", 0..2, &m);
+            let b = write("b.h5", 2..3, &m);
+            // A segment stored at another deflate level is decoded and written again.
+            let other = FileMeta {
+                deflate_level: 1,
+                ..m.clone()
+            };
+            let b1 = write("b1.h5", 2..3, &other);
+            let own = dir.path().join("joined.h5");
+            let w = H5mdWriter::create(&own, &m, l.clone()).unwrap();
+            assert!(w.raw_copy_plan(&File::open(&a).unwrap()).is_some());
+            assert!(w.raw_copy_plan(&File::open(&b1).unwrap()).is_none());
+            drop(w);
+            let want = format!("{:?}", read_frames(&whole, &l).unwrap());
+            for second in [&b, &b1] {
+                let joined = dir.path().join("joined.h5");
+                let mut w = H5mdWriter::create(&joined, &m, l.clone()).unwrap();
+                w.append_file(&a, &l).unwrap();
+                w.append_file(second, &l).unwrap();
+                // The writer goes on after a join: the next frame follows the copied ones.
+                w.write_frame(&f(3)).unwrap();
+                w.finish().unwrap();
+                let got = format!("{:?}", read_frames(&joined, &l).unwrap());
+                assert!(got == want, "{precision:?}: the joined frames differ");
+                // The raw copy leaves the stored chunks as the segment had them.
+                let (ja, jw) = (File::open(&joined).unwrap(), File::open(&whole).unwrap());
+                for e in ["many/position", "many/id", "jet/angular_velocity"] {
+                    let d = |f: &File| f.dataset(&format!("particles/{e}/value")).unwrap();
+                    let (dj, dw) = (d(&ja), d(&jw));
+                    for k in 0..dw.num_chunks().unwrap() {
+                        let size = |d: &Dataset| d.chunk_info(k).map(|c| (c.offset, c.size));
+                        assert_eq!(size(&dj), size(&dw), "{e} chunk {k}");
+                    }
+                }
+            }
+            // The joined file's bytes do not depend on how the frames were split.
+            let b2 = write("b2.h5", 2..4, &m);
+            let join = |name: &str, parts: &[&PathBuf]| {
+                let p = dir.path().join(name);
+                let mut w = H5mdWriter::create(&p, &m, l.clone()).unwrap();
+                for part in parts {
+                    w.append_file(part, &l).unwrap();
+                }
+                w.finish().unwrap();
+                std::fs::read(p).unwrap()
+            };
+            assert!(join("one.h5", &[&whole]) == join("two.h5", &[&a, &b2]));
+            // Frames that do not follow the file's are refused, as `write_frame` refuses them.
+            let joined = dir.path().join("joined.h5");
+            let mut w = H5mdWriter::create(&joined, &m, l.clone()).unwrap();
+            w.append_file(&a, &l).unwrap();
+            match w.append_file(&a, &l) {
+                Err(H5mdError::Input { message, .. }) => {
+                    assert!(message.contains("does not increase"), "{message}");
+                }
+                other => panic!("{other:?}"),
+            }
+        }
     }
 
     #[test]
