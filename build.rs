@@ -30,6 +30,11 @@ fn main() {
         lock.unwrap_or_else(|_| "none".into())
     );
     println!("cargo:rerun-if-changed=Cargo.lock");
+    // An edit of the sources makes the tree dirty, which `git describe` must see: a build
+    // after it would otherwise carry the clean commit's name.
+    for dir in ["src", "benches", "Cargo.toml", "build.rs"] {
+        println!("cargo:rerun-if-changed={dir}");
+    }
     // The git directory as git names it (in a worktree `.git` is a file);
     // a path that does not exist would rerun this script on every build.
     if let Some(git_dir) = run("git", &["rev-parse", "--git-dir"]) {

@@ -1089,7 +1089,8 @@ impl System {
             if g.inv_mass[k] > 0.0 {
                 e.kinetic += 0.5 * g.mass[k] * g.vel[k].norm2();
             }
-            if g.inv_inertia[k] > 0.0 {
+            // A grain at rest adds +0.0 to a sum of terms >= 0: skipped, same bits.
+            if g.inv_inertia[k] > 0.0 && g.omega[k] != 0.0 {
                 e.rotational += 0.5 * g.omega[k] * g.omega[k] / g.inv_inertia[k];
             }
             if !g.body_force.is_empty() {
@@ -1099,7 +1100,15 @@ impl System {
         let fric = self.frictional();
         for (p, pr) in self.nlist.pairs.iter().enumerate() {
             let (i, j) = (pr[0] as usize, pr[1] as usize);
-            let delta = g.radius[i] + g.radius[j] - (g.pos[i] - g.pos[j]).norm();
+            let (s, d2) = (g.radius[i] + g.radius[j], (g.pos[i] - g.pos[j]).norm2());
+            // Most listed pairs do not touch. `delta > 0` needs sqrt(d2) < s, so d2 < s²,
+            // which the test below never refutes (it allows more than the rounding of s²):
+            // the pairs it gives 0 have delta <= 0 (or NaN) in the full form.
+            let delta = if d2 < s * s * (1.0 + 1e-12) {
+                s - d2.sqrt()
+            } else {
+                0.0
+            };
             if delta > 0.0 {
                 let xi = if fric { self.nlist.xi[p] } else { 0.0 };
                 e.contacts += stored_energy(&law, delta, xi);

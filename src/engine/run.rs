@@ -79,8 +79,8 @@ pub struct Report {
     pub grains_left: usize,
     /// CPU seconds this run spent in the DEM core's steps, when they ran on the job's own
     /// thread (no thread pool): with [`Report::measure_cpu`], what the engine's overhead is
-    /// measured against (`benches/overhead.rs`). A wall-clock figure, never stored in a
-    /// product.
+    /// measured against (`benches/overhead.rs`). Like a wall-clock time, it goes to the log
+    /// only, never into a product.
     pub dem_cpu: Option<f64>,
     /// CPU seconds this run spent in the in-job measurement (the meshes' samples).
     pub measure_cpu: f64,
@@ -866,7 +866,12 @@ fn finish_products(
     let tmp = dir.join(".frames.h5.tmp");
     let write = h5_at("write the joined frames");
     let joined = (|| -> std::result::Result<(), H5mdError> {
-        let mut w = H5mdWriter::create(&tmp, &file_meta(spec, scene), layouts.to_vec())?;
+        // A temp file until it is finished, fsynced and renamed: no flush per frame.
+        let meta = FileMeta {
+            flush_each_frame: false,
+            ..file_meta(spec, scene)
+        };
+        let mut w = H5mdWriter::create(&tmp, &meta, layouts.to_vec())?;
         for (_, p) in segments(dir, "frames") {
             w.append_file(&p, layouts)?;
         }

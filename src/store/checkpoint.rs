@@ -35,10 +35,11 @@
 //! over everything before it are the part every format version keeps, so that a checkpoint
 //! of another format version is still recognised as intact and reported as
 //! [`CheckpointError::Incompatible`] rather than as damaged. The checksum is a SHA-256
-//! (32 bytes) in format versions 1 to 3 and an XXH3-128 from version 4 on: at about 77 MB/s
-//! on a core without SHA instructions, the SHA-256 of a 512 000-grain state (45 MB) took
-//! 0.6 s, some 5 % of the simulated time between two checkpoints. Damage to detect here is
-//! a torn or altered file, not an adversary, and XXH3 reads many GB/s.
+//! (32 bytes) in format versions 1 to 3 and an XXH3-128 from version 4 on. SHA-256 ran at
+//! about 70 MB/s on a core without SHA instructions: some 0.9 s for the 65 MB state of a
+//! 512 000-grain jet, against about 8.5 s of steps between two checkpoints (20 d/u0) on one
+//! thread. The damage to detect is a torn or altered file, not an adversary, and XXH3 reads
+//! many GB/s.
 //!
 //! # Reading
 //!

@@ -776,6 +776,9 @@ impl H5mdWriter {
     /// What [`H5mdWriter::append_file`] copies from `file` chunk by chunk, or `None` when
     /// the file's storage differs from this file's in any way.
     fn raw_copy_plan(&self, file: &File) -> Option<RawCopy> {
+        // Every element of every group has a row per frame (`write_frame` writes them
+        // together): the steps and times are the first group's position's, and the other
+        // elements' are written from them; each `value` must have as many rows.
         let first = self.groups.first()?;
         let base = |g: &GroupHandles, e: &str| format!("particles/{}/{e}", g.name);
         let steps: Vec<i64> = file
@@ -804,17 +807,6 @@ impl H5mdWriter {
             let mut elements = Vec::new();
             for (name, elem) in g.elements() {
                 let path = base(g, name);
-                let series = |what: &str| file.dataset(&format!("{path}/{what}")).ok();
-                let step: Vec<i64> = series("step")?.read_raw().ok()?;
-                let time: Vec<f64> = series("time")?.read_raw().ok()?;
-                let same_times = time.len() == times.len()
-                    && time
-                        .iter()
-                        .zip(&times)
-                        .all(|(a, b)| a.to_bits() == b.to_bits());
-                if step != steps || !same_times {
-                    return None;
-                }
                 let value = file.dataset(&format!("{path}/value")).ok()?;
                 let mut shape = vec![steps.len()];
                 shape.extend_from_slice(&elem.tail);
