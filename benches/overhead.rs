@@ -1,8 +1,16 @@
 //! The engine's overhead around the DEM: a whole job (`run_job`: frames to
 //! HDF5 through the writer thread, MCAP telemetry, checkpoints, progress,
-//! all at the job's defaults) against the same steps of the bare DEM core
-//! (`System::run` on the scene the job builds), run one after the other in
-//! one process, repeated.
+//! all at the job's defaults), measured two ways.
+//!
+//! - In the job's own run: the job's report gives the CPU time its thread
+//!   spent in the DEM core's steps and in the in-job measurement (thread CPU
+//!   clocks); the rest of the process's CPU time (every thread) is the
+//!   engine's overhead. Both sides come from one run, so the host's drift
+//!   cancels.
+//! - Against the same steps of the bare DEM core (`System::run` on the scene
+//!   the job builds), run one after the other in one process, alternating
+//!   which goes first. These runs are apart in time, and on a host whose
+//!   speed drifts their pairs spread over more than the effect.
 //!
 //! ```sh
 //! taskset -c 1 cargo bench --bench overhead                          # reference job, 3 repeats
@@ -10,11 +18,11 @@
 //! ```
 //!
 //! Run it pinned to one core (`taskset`), so that the writer thread's work
-//! is counted in the wall time as well. The two alternate which runs first. It prints, per job, the wall and CPU
-//! seconds (user + system, every thread) of both, with min/median/max, and
-//! the overhead `job / bare − 1` per repeat pair; it writes
-//! `results/bench/overhead.md`. Both runs must end with the same grains,
-//! which the bench checks.
+//! is counted in the wall time as well. It prints, per job, min/median/max of
+//! the wall and CPU seconds of both runs, the overhead against the bare run
+//! (`job / bare − 1` per repeat pair) and the split of the job's own run; it
+//! writes `results/bench/overhead.md`. Both runs must end with the same
+//! grains, which the bench checks.
 
 #[path = "../tests/common/mod.rs"]
 mod common;
