@@ -29,32 +29,18 @@ mod common;
 
 use common::median;
 use granjet::engine::job::{run_job, RunOptions};
-use granjet::engine::run::{Outcome, Report};
+use granjet::engine::run::{process_cpu, Outcome, Report};
 use granjet::scene::build::Scene;
 use granjet::scene::job::JobSpec;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-/// CPU seconds (user + system) of this process so far, every thread.
-fn cpu_seconds() -> f64 {
-    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
-    // Fields after the command name (which is in parentheses): utime is the
-    // 14th field of the line, stime the 15th, in clock ticks.
-    let rest = stat.rsplit_once(')').map_or("", |r| r.1);
-    let f: Vec<f64> = rest
-        .split_whitespace()
-        .map(|v| v.parse().unwrap_or(f64::NAN))
-        .collect();
-    let ticks = 100.0; // USER_HZ on Linux
-    (f.get(11).copied().unwrap_or(f64::NAN) + f.get(12).copied().unwrap_or(f64::NAN)) / ticks
-}
-
 /// (wall s, cpu s, what `f` returns) of `f`.
 fn measure<T>(f: impl FnOnce() -> T) -> (f64, f64, T) {
-    let (c0, t0) = (cpu_seconds(), Instant::now());
+    let (c0, t0) = (process_cpu(), Instant::now());
     let out = f();
-    (t0.elapsed().as_secs_f64(), cpu_seconds() - c0, out)
+    (t0.elapsed().as_secs_f64(), process_cpu() - c0, out)
 }
 
 fn spread(v: &[f64]) -> (f64, f64, f64) {

@@ -88,13 +88,24 @@ pub struct Report {
 
 /// CPU seconds the calling thread has used.
 fn thread_cpu() -> f64 {
+    cpu_clock(libc::CLOCK_THREAD_CPUTIME_ID)
+}
+
+/// CPU seconds (user + system) this process has used, every thread: what the engine's
+/// overhead is measured against, beside [`Report::dem_cpu`] (`benches/overhead.rs`).
+pub fn process_cpu() -> f64 {
+    cpu_clock(libc::CLOCK_PROCESS_CPUTIME_ID)
+}
+
+/// The CPU-time clock `clock` in seconds (NaN if the kernel refuses it).
+fn cpu_clock(clock: libc::clockid_t) -> f64 {
     let mut ts = libc::timespec {
         tv_sec: 0,
         tv_nsec: 0,
     };
-    // SAFETY: `ts` is a valid timespec to write into; the clock id is a constant the
+    // SAFETY: `ts` is a valid timespec to write into; both callers pass a clock id the
     // kernel knows.
-    let ok = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) } == 0;
+    let ok = unsafe { libc::clock_gettime(clock, &mut ts) } == 0;
     if ok {
         ts.tv_sec as f64 + 1e-9 * ts.tv_nsec as f64
     } else {
