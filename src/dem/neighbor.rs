@@ -108,6 +108,8 @@ struct Scratch {
     rear: Option<Rear>,
     /// The block's first entry measured for the hand-over at the last build.
     first_measured: usize,
+    /// Calls that changed the list ([`NeighborList::edits`]).
+    edits: u64,
 }
 
 /// The bounding box of the block's entries `0..end`.
@@ -413,6 +415,15 @@ impl NeighborList {
         self.cruise.len as usize
     }
 
+    /// How many calls changed the list's pairs in this process (not state,
+    /// and not kept in checkpoints): data kept per listed pair elsewhere is
+    /// valid while this and the list's length stay the same. The methods of
+    /// the list count their changes; code that writes `pairs` itself must
+    /// drop such data.
+    pub fn edits(&self) -> u64 {
+        self.scratch.edits
+    }
+
     /// Rebuild: drop the grains whose index is in `remove` (sorted, unique),
     /// hand the cruising grains that active grains may reach over to the
     /// active part, sort the active grains by cell, list their pairs and
@@ -431,6 +442,7 @@ impl NeighborList {
         threads: usize,
     ) -> Rebuilt {
         let s = &mut self.scratch;
+        s.edits += 1;
         // 1. Histories of touching pairs, by their grains' current indices.
         s.old.clear();
         if keep_history {
@@ -772,6 +784,7 @@ impl NeighborList {
         let Some(&first) = remove.first() else {
             return;
         };
+        self.scratch.edits += 1;
         let n = grains.len();
         let s = &mut self.scratch;
         s.rear = s.rear.filter(|r| r.end <= first as usize);
@@ -834,6 +847,7 @@ impl NeighborList {
         if self.cruise.len != 0 || n < MIN_CRUISE {
             return false;
         }
+        self.scratch.edits += 1;
         let mut paired = vec![false; n];
         for p in &self.pairs {
             paired[p[0] as usize] = true;

@@ -18,6 +18,7 @@ use crate::math::{flat, flat_mut, Real, V2};
 use serde::{Deserialize, Serialize};
 
 mod par;
+mod sweep;
 mod update;
 
 /// Time integration scheme.
@@ -139,6 +140,8 @@ struct Work {
     resolved: bool,
     /// Buffers of the multi-threaded step (unused by the serial one).
     par: par::Scratch,
+    /// The touching pairs of the serial step's contact loop.
+    touching: sweep::Touching,
     /// Threads of the pool the steps are running on (0 or 1: serially).
     threads: usize,
     /// Do the work the cruising shortcut skips (tests of the shortcut).
@@ -221,76 +224,36 @@ struct ContactSums {
     worst_pair: Option<[u32; 2]>,
 }
 
-/// Add the contact forces of the listed pairs into `acc` (and the torques
-/// into `tq`), advance the histories, and track the largest overlap ratio
-/// above `worst_ratio`.
+/// Add the contact forces of the listed pairs (list `edits`) into `acc`
+/// (and the torques into `tq`), advance the histories, and track the
+/// largest overlap ratio above `worst_ratio` ([`sweep`]).
 #[inline(never)]
 #[allow(clippy::too_many_arguments)]
 fn contact_sums<T: Tangential>(
     law: &LawCoefficients,
     pairs: &[[u32; 2]],
+    edits: u64,
     xi: &mut [Real],
     k: Kinematics<'_>,
     acc: &mut [V2],
     tq: &mut [Real],
-    mut worst_ratio: Real,
+    worst_ratio: Real,
+    t: &mut sweep::Touching,
 ) -> ContactSums {
-    // A division only for an overlap that may beat the worst: the filter is
-    // looser than the test by far more than the rounding of either side.
-    const FILTER: Real = 1.0 - 1e-9;
-    // Every array cut to one length: one bounds check per index.
-    let n = k.pos.len();
-    let (pos, rad) = (&k.pos[..n], &k.rad[..n]);
-    let k = Kinematics {
-        pos,
-        vel: &k.vel[..n],
-        rad,
-        omega: if T::ON { &k.omega[..n] } else { k.omega },
+    sweep::find::<T>(pairs, edits, &k, xi, t);
+    let mut out = sweep::Totals {
+        acc,
+        tq,
+        worst: sweep::Worst {
+            ratio: worst_ratio,
+            pair: None,
+        },
     };
-    let acc = &mut acc[..n];
-    let tq = if T::ON { &mut tq[..n] } else { tq };
-    // One history per pair (none without friction): no bounds check per pair.
-    let xi = if T::ON { &mut xi[..pairs.len()] } else { xi };
-    let mut contacts = 0u64;
-    let mut worst_pair = None;
-    for (p, pr) in pairs.iter().enumerate() {
-        let (i, j) = (pr[0] as usize, pr[1] as usize);
-        if i >= n || j >= n {
-            bad_pair(i, j, n);
-        }
-        let mut dummy = 0.0;
-        let x = if T::ON { &mut xi[p] } else { &mut dummy };
-        // The law's own contact test, from positions and radii alone, before
-        // anything else of the pair is loaded.
-        let rs = rad[i] + rad[j];
-        if (pos[i] - pos[j]).norm2() >= rs * rs {
-            *x = 0.0;
-            continue;
-        }
-        let Some(c) = contact::pair::<T>(law, &k.side::<T>(i), &k.side::<T>(j), x) else {
-            *x = 0.0;
-            continue;
-        };
-        acc[i] += c.force;
-        acc[j] -= c.force;
-        if T::ON {
-            tq[i] -= rad[i] * c.ft;
-            tq[j] -= rad[j] * c.ft;
-        }
-        contacts += 1;
-        let dmin = 2.0 * rad[i].min(rad[j]);
-        if c.delta > worst_ratio * dmin * FILTER {
-            let ratio = c.delta / dmin;
-            if ratio > worst_ratio {
-                worst_ratio = ratio;
-                worst_pair = Some(*pr);
-            }
-        }
-    }
+    sweep::sums::<T>(law, pairs, &k, xi, t, &mut out);
     ContactSums {
-        contacts,
-        worst_ratio,
-        worst_pair,
+        contacts: t.len as u64,
+        worst_ratio: out.worst.ratio,
+        worst_pair: out.worst.pair,
     }
 }
 
@@ -820,6 +783,7 @@ impl System {
         let sums = contact_sums::<T>(
             &law,
             &self.nlist.pairs,
+            self.nlist.edits(),
             &mut self.nlist.xi,
             Kinematics {
                 pos: &g.pos,
@@ -830,6 +794,7 @@ impl System {
             &mut g.acc,
             &mut g.alpha,
             worst_ratio,
+            &mut self.work.touching,
         );
         let mut contacts = sums.contacts;
         worst_ratio = sums.worst_ratio;
