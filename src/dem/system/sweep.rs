@@ -52,15 +52,20 @@ impl Touching {
             self.pair.resize(n, 0);
         }
         if self.kept_for != Some((edits, pairs.len())) {
+            let grains = rad.len();
             self.reach.clear();
-            self.dmin.clear();
-            for &[i, j] in pairs {
+            self.reach.extend(pairs.iter().map(|&[i, j]| {
                 let (i, j) = (i as usize, j as usize);
-                check(i, j, rad.len());
-                self.reach.push(rad[i] + rad[j]);
-                self.dmin.push(2.0 * rad[i].min(rad[j]));
-            }
+                check(i, j, grains);
+                rad[i] + rad[j]
+            }));
             self.reach.resize(n, 0.0);
+            self.dmin.clear();
+            self.dmin.extend(
+                pairs
+                    .iter()
+                    .map(|&[i, j]| 2.0 * rad[i as usize].min(rad[j as usize])),
+            );
             self.kept_for = Some((edits, pairs.len()));
         }
     }
