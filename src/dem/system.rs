@@ -140,6 +140,8 @@ struct Work {
     resolved: bool,
     /// Buffers of the multi-threaded step (unused by the serial one).
     par: par::Scratch,
+    /// The per-pair numbers of the list, for the contact loop's sweeps.
+    reach: sweep::Reach,
     /// The touching pairs of the serial step's contact loop.
     touching: sweep::Touching,
     /// Threads of the pool the steps are running on (0 or 1: serially).
@@ -235,25 +237,23 @@ fn contact_sums<T: Tangential>(
     edits: u64,
     xi: &mut [Real],
     k: Kinematics<'_>,
-    acc: &mut [V2],
-    tq: &mut [Real],
+    mut out: sweep::Totals<'_>,
     worst_ratio: Real,
+    reach: &mut sweep::Reach,
     t: &mut sweep::Touching,
 ) -> ContactSums {
-    sweep::find::<T>(pairs, edits, &k, xi, t);
-    let mut out = sweep::Totals {
-        acc,
-        tq,
-        worst: sweep::Worst {
-            ratio: worst_ratio,
-            pair: None,
-        },
+    reach.prepare(pairs, edits, k.rad);
+    let r = reach.span(0);
+    sweep::find::<T>(pairs, r, &k, xi, t);
+    let mut worst = sweep::Worst {
+        ratio: worst_ratio,
+        pair: None,
     };
-    sweep::sums::<T>(law, pairs, &k, xi, t, &mut out);
+    sweep::sums::<T, _>(law, pairs, r, &k, xi, t, &mut out, &mut worst);
     ContactSums {
         contacts: t.len as u64,
-        worst_ratio: out.worst.ratio,
-        worst_pair: out.worst.pair,
+        worst_ratio: worst.ratio,
+        worst_pair: worst.pair,
     }
 }
 
@@ -330,6 +330,67 @@ struct Lane {
     hi: V2,
     /// NaN once a moved position may have been not finite.
     pos_nan: Real,
+}
+
+/// The arrays of a run of active grains that the AB2 update reads and
+/// writes (the rotational ones may be empty without friction).
+struct Ab2Run<'a> {
+    pos: &'a mut [V2],
+    vel: &'a mut [V2],
+    acc: &'a [V2],
+    pv: &'a mut [V2],
+    pa: &'a mut [V2],
+    angle: &'a mut [Real],
+    omega: &'a mut [Real],
+    alpha: &'a [Real],
+    pw: &'a mut [Real],
+    pal: &'a mut [Real],
+}
+
+impl Ab2Run<'_> {
+    /// The AB2 step of these grains (translations four at a time, then the
+    /// rest; rotations with friction): their running extrema.
+    fn update<T: Tangential>(self, h: Real) -> Lane {
+        let Ab2Run {
+            pos,
+            vel,
+            acc,
+            pv,
+            pa,
+            angle,
+            omega,
+            alpha,
+            pw,
+            pal,
+        } = self;
+        let len = pos.len();
+        let (k, wide) = update::ab2_fours(
+            h,
+            flat_mut(pos),
+            flat_mut(vel),
+            flat(acc),
+            flat_mut(pv),
+            flat_mut(pa),
+        );
+        let mut lane = wide.fold();
+        for k in k..len {
+            let v0 = vel[k];
+            let a = acc[k];
+            let dx = h * (3.0 * v0 - pv[k]);
+            let p = pos[k] + dx;
+            let v = v0 + h * (3.0 * a - pa[k]);
+            pos[k] = p;
+            vel[k] = v;
+            pv[k] = v0;
+            pa[k] = a;
+            lane.add(dx.norm2(), v.norm2());
+            lane.place(p);
+        }
+        if T::ON {
+            lane.check(update::ab2_spin(h, angle, omega, alpha, pw, pal));
+        }
+        lane
+    }
 }
 
 impl Lane {
@@ -791,9 +852,12 @@ impl System {
                 rad: &g.radius,
                 omega: &g.omega,
             },
-            &mut g.acc,
-            &mut g.alpha,
+            sweep::Totals {
+                acc: &mut g.acc,
+                tq: &mut g.alpha,
+            },
             worst_ratio,
+            &mut self.work.reach,
             &mut self.work.touching,
         );
         let mut contacts = sums.contacts;
@@ -956,43 +1020,22 @@ impl System {
         let g = &mut self.grains;
         let keep = self.exit_box.unwrap_or(ExitBox::EVERYWHERE);
         let n = g.len();
-        let (pos, vel, acc) = (&mut g.pos[k0..n], &mut g.vel[k0..n], &g.acc[k0..n]);
-        let (pv, pa) = (&mut g.prev_vel[k0..n], &mut g.prev_acc[k0..n]);
         // The rotational arrays cut to the same range (empty ones without
         // friction, where they are never read).
         let r = if T::ON { k0..n } else { 0..0 };
-        let (angle, omega, alpha) = (
-            &mut g.angle[r.clone()],
-            &mut g.omega[r.clone()],
-            &g.alpha[r.clone()],
-        );
-        let (pw, pal) = (&mut g.prev_omega[r.clone()], &mut g.prev_alpha[r]);
-        let len = pos.len();
-        let (k, wide) = update::ab2_fours(
-            h,
-            flat_mut(pos),
-            flat_mut(vel),
-            flat(acc),
-            flat_mut(pv),
-            flat_mut(pa),
-        );
-        let mut lane = wide.fold();
-        for k in k..len {
-            let v0 = vel[k];
-            let a = acc[k];
-            let dx = h * (3.0 * v0 - pv[k]);
-            let p = pos[k] + dx;
-            let v = v0 + h * (3.0 * a - pa[k]);
-            pos[k] = p;
-            vel[k] = v;
-            pv[k] = v0;
-            pa[k] = a;
-            lane.add(dx.norm2(), v.norm2());
-            lane.place(p);
+        let lane = Ab2Run {
+            pos: &mut g.pos[k0..n],
+            vel: &mut g.vel[k0..n],
+            acc: &g.acc[k0..n],
+            pv: &mut g.prev_vel[k0..n],
+            pa: &mut g.prev_acc[k0..n],
+            angle: &mut g.angle[r.clone()],
+            omega: &mut g.omega[r.clone()],
+            alpha: &g.alpha[r.clone()],
+            pw: &mut g.prev_omega[r.clone()],
+            pal: &mut g.prev_alpha[r],
         }
-        if T::ON {
-            lane.check(update::ab2_spin(h, angle, omega, alpha, pw, pal));
-        }
+        .update::<T>(h);
         m.merge(lane.moved(&keep));
         self.after_move(m);
     }

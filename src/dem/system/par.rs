@@ -4,19 +4,21 @@
 //!
 //! A force evaluation is two parallel passes over fixed chunks:
 //!
-//! - pass A goes over the listed pairs, chunk by chunk, and adds each
-//!   touching pair's force and torque into its two grains, in pair order
-//!   (each pair owns its tangential history `ξ`, so advancing it in
-//!   parallel is race-free). A grain belongs to the chunk of its first
-//!   pair (an index rebuilt with the pair list); only that chunk adds into
-//!   it directly. A later chunk's terms for the grain, few because the
-//!   pairs are ordered by cell, are kept in a list that is added in chunk
-//!   order after the pass;
-//! - pass B goes over the grains: each grain adds, in the serial order, its
-//!   plane contact, its tether and bond forces (evaluated serially
-//!   beforehand into a small buffer), scales by `1/m` and `1/I` and, fused
-//!   in the same pass, takes the integrator update that follows the
-//!   evaluation (AB2, or the closing kick of velocity Verlet).
+//! - pass A goes over the listed pairs, chunk by chunk, with the serial
+//!   loop's sweep (`system/sweep.rs`: the touch test, the law four pairs
+//!   at a time), and adds each touching pair's force and torque into its
+//!   two grains, in pair order (each pair owns its tangential history `ξ`,
+//!   so advancing it in parallel is race-free). A grain belongs to the
+//!   chunk of its first pair (an index rebuilt with the pair list); only
+//!   that chunk adds into it directly. A later chunk's terms for the
+//!   grain, few because the pairs are ordered by cell, are kept in a list
+//!   that is added in chunk order after the pass;
+//! - pass B goes over the grains, chunk by chunk: each grain adds, in the
+//!   serial order, its plane contact, its tether and bond forces (evaluated
+//!   serially beforehand into a small buffer) and scales by `1/m` and
+//!   `1/I`; then the chunk takes the integrator update that follows the
+//!   evaluation (the serial step's AB2 update, `Ab2Run`, on the chunk's
+//!   grains, or the closing kick of velocity Verlet).
 //!
 //! A grain's sums are thus formed term by term in exactly the serial order;
 //! no floating-point reduction depends on how the work is split. Monitor
@@ -25,20 +27,89 @@
 //! plane contacts in grain order) that reaches it, as the serial loop does,
 //! and the largest displacement is a `max`, which is exact.
 
+use super::sweep;
 use super::System;
 use crate::dem::bonds::{bond_force, tether_force};
-use crate::dem::contact::{self, LawCoefficients, Side, Tangential};
+use crate::dem::contact::{LawCoefficients, Side, Tangential};
+use crate::dem::exits::ExitBox;
 use crate::dem::grains::Grains;
 use crate::math::{Real, V2};
 use rayon::prelude::*;
 
 /// A term of pass A for a grain of an earlier chunk: `k << 1 | (k is the
-/// pair's second grain)`, the pair's force on its first grain and its `Ft`.
+/// pair's second grain)`, the pair's force on its first grain, and the
+/// term `R_k Ft` taken from the grain's torque.
 #[derive(Clone, Copy, Debug)]
 struct Deferred {
     ent: u32,
     force: V2,
-    ft: Real,
+    tq: Real,
+}
+
+/// The sink of one pair chunk's sweep: a grain it owns takes its terms
+/// directly, any other grain's terms wait in `deferred`.
+struct Owned<'a> {
+    acc: Shared<V2>,
+    alpha: Shared<Real>,
+    n: usize,
+    owner: &'a [u32],
+    owner_base: usize,
+    chunk: u32,
+    deferred: &'a mut Vec<Deferred>,
+}
+
+impl Owned<'_> {
+    /// Whether this chunk owns grain `k` (named by a pair, so at least
+    /// `owner_base` and below `n`).
+    #[inline(always)]
+    fn owns(&self, k: usize) -> bool {
+        self.owner[k - self.owner_base] == self.chunk
+    }
+}
+
+impl sweep::Sink for Owned<'_> {
+    fn holds(&self, n: usize, _spin: bool) -> bool {
+        self.n >= n
+    }
+
+    #[inline(always)]
+    unsafe fn force(&mut self, i: usize, j: usize, f: V2) {
+        for (side, k) in [i, j].into_iter().enumerate() {
+            if self.owns(k) {
+                // SAFETY: `k < n` (the caller), and this chunk owns grain `k`.
+                let a = unsafe { self.acc.at(k) };
+                if side == 0 {
+                    *a += f;
+                } else {
+                    *a -= f;
+                }
+            } else {
+                self.deferred.push(Deferred {
+                    ent: (k as u32) << 1 | side as u32,
+                    force: f,
+                    tq: 0.0,
+                });
+            }
+        }
+    }
+
+    /// Called right after [`Sink::force`](sweep::Sink::force) of the same
+    /// pair, whose deferred entries (if any) are the last ones.
+    #[inline(always)]
+    unsafe fn torque(&mut self, i: usize, j: usize, ti: Real, tj: Real) {
+        let (oi, oj) = (self.owns(i), self.owns(j));
+        let mut back = (!oi as usize) + (!oj as usize);
+        for (k, t, own) in [(i, ti, oi), (j, tj, oj)] {
+            if own {
+                // SAFETY: as for `force`.
+                unsafe { *self.alpha.at(k) -= t };
+            } else {
+                let at = self.deferred.len() - back;
+                self.deferred[at].tq = t;
+                back -= 1;
+            }
+        }
+    }
 }
 
 /// Buffers and indices of the multi-threaded step (derived, never state).
@@ -53,6 +124,8 @@ pub(super) struct Scratch {
     owner_for: Option<(u64, usize, usize)>,
     /// Per pair chunk, its terms for grains of earlier chunks.
     deferred: Vec<Vec<Deferred>>,
+    /// Per pair chunk, its touching pairs.
+    touching: Vec<sweep::Touching>,
     /// Per active grain (from `spring_base` on), its tethers then its bonds
     /// in order, as `s << 1 | sign` with `s` an index into `spring_f`
     /// (tethers first, then bonds).
@@ -322,9 +395,14 @@ impl System {
         let k0 = self.first_active();
         let g = &mut self.grains;
         g.start_forces(k0, T::ON);
+        self.work
+            .reach
+            .prepare(&self.nlist.pairs, self.nlist.edits(), &g.radius);
+        let reach = &self.work.reach;
         let s = &mut self.work.par;
         let chunks = np.div_ceil(pair_len);
         s.deferred.resize_with(chunks, Vec::new);
+        s.touching.resize_with(chunks, Default::default);
         let part_a: Vec<Partial> = {
             let n = g.len();
             let (acc, alpha) = (Shared(g.acc.as_mut_ptr()), Shared(g.alpha.as_mut_ptr()));
@@ -334,64 +412,39 @@ impl System {
                 rad: &g.radius,
                 omega: &g.omega,
             };
-            let rad = &g.radius;
             let (owner, owner_base) = (&s.owner, s.owner_base);
             let pairs = &self.nlist.pairs;
             let mut xis = self.nlist.xi.chunks_mut(pair_len);
             let jobs: Vec<_> = pairs
                 .chunks(pair_len)
-                .zip(s.deferred.iter_mut())
+                .zip(s.deferred.iter_mut().zip(s.touching.iter_mut()))
                 .enumerate()
                 .map(|(c, (prs, d))| (c, prs, xis.next().unwrap_or_default(), d))
                 .collect();
             jobs.into_par_iter()
-                .map(|(c, prs, xis, deferred)| {
-                    let mut part = Partial::default();
-                    let mut worst_ratio = initial;
+                .map(|(c, prs, xis, (deferred, touching))| {
                     deferred.clear();
-                    for (q, &pr) in prs.iter().enumerate() {
-                        let (i, j) = (pr[0] as usize, pr[1] as usize);
-                        if i >= n || j >= n {
-                            super::bad_pair(i, j, n);
-                        }
-                        let mut dummy = 0.0;
-                        let xi = if T::ON { &mut xis[q] } else { &mut dummy };
-                        let Some(f) =
-                            contact::pair::<T>(&law, &k.side::<T>(i), &k.side::<T>(j), xi)
-                        else {
-                            *xi = 0.0;
-                            continue;
-                        };
-                        for (side, kk) in [i, j].into_iter().enumerate() {
-                            if owner[kk - owner_base] == c as u32 {
-                                // SAFETY: `kk < n`, and this chunk owns grain `kk`.
-                                unsafe {
-                                    let a = acc.at(kk);
-                                    if side == 0 {
-                                        *a += f.force;
-                                    } else {
-                                        *a -= f.force;
-                                    }
-                                    if T::ON {
-                                        *alpha.at(kk) -= rad[kk] * f.ft;
-                                    }
-                                }
-                            } else {
-                                deferred.push(Deferred {
-                                    ent: (kk as u32) << 1 | side as u32,
-                                    force: f.force,
-                                    ft: f.ft,
-                                });
-                            }
-                        }
-                        part.contacts += 1;
-                        let ratio = f.delta / (2.0 * rad[i].min(rad[j]));
-                        if ratio > worst_ratio {
-                            worst_ratio = ratio;
-                            part.worst = Some((ratio, pr));
-                        }
+                    let r = reach.span(c * pair_len);
+                    sweep::find::<T>(prs, r, &k, xis, touching);
+                    let mut out = Owned {
+                        acc,
+                        alpha,
+                        n,
+                        owner,
+                        owner_base,
+                        chunk: c as u32,
+                        deferred,
+                    };
+                    let mut worst = sweep::Worst {
+                        ratio: initial,
+                        pair: None,
+                    };
+                    sweep::sums::<T, _>(&law, prs, r, &k, xis, touching, &mut out, &mut worst);
+                    Partial {
+                        contacts: touching.len as u64,
+                        worst: worst.pair.map(|p| (worst.ratio, p)),
+                        ..Partial::default()
                     }
-                    part
                 })
                 .collect()
         };
@@ -405,7 +458,7 @@ impl System {
                     g.acc[kk] -= e.force;
                 }
                 if T::ON {
-                    g.alpha[kk] -= g.radius[kk] * e.ft;
+                    g.alpha[kk] -= e.tq;
                 }
             }
         }
@@ -489,33 +542,31 @@ impl System {
                                     c.prev_alpha[q] = tq;
                                 }
                             }
-                            let v = c.vel[q];
-                            let dx = h * (3.0 * v - c.prev_vel[q]);
-                            let p = c.pos[q] + dx;
-                            let nv = v + h * (3.0 * a - c.prev_acc[q]);
-                            c.pos[q] = p;
-                            c.vel[q] = nv;
-                            c.prev_vel[q] = v;
-                            c.prev_acc[q] = a;
-                            let dx2 = dx.norm2();
-                            part.bad |= !(dx2 + nv.norm2()).is_finite();
-                            part.max_dx2 = part.max_dx2.max(dx2);
-                            if let Some(b) = &bx {
-                                if !b.contains(p) {
-                                    part.exits.push(k as u32);
-                                }
-                            }
-                            if T::ON {
-                                let w = c.omega[q];
-                                let al = tq;
-                                c.angle[q] += h * (3.0 * w - c.prev_omega[q]);
-                                let nw = w + h * (3.0 * al - c.prev_alpha[q]);
-                                c.omega[q] = nw;
-                                c.prev_omega[q] = w;
-                                c.prev_alpha[q] = al;
-                                part.bad |= !nw.is_finite();
-                            }
                         }
+                    }
+                }
+                if let After::Ab2 { .. } = after {
+                    // The serial step's update, on this chunk's grains.
+                    let r = if T::ON { 0..c.acc.len() } else { 0..0 };
+                    let lane = super::Ab2Run {
+                        pos: c.pos,
+                        vel: c.vel,
+                        acc: c.acc,
+                        pv: c.prev_vel,
+                        pa: c.prev_acc,
+                        angle: &mut c.angle[r.clone()],
+                        omega: &mut c.omega[r.clone()],
+                        alpha: &c.alpha[r.clone()],
+                        pw: &mut c.prev_omega[r.clone()],
+                        pal: &mut c.prev_alpha[r],
+                    }
+                    .update::<T>(h);
+                    let m = lane.moved(&bx.unwrap_or(ExitBox::EVERYWHERE));
+                    part.max_dx2 = m.max_dx2;
+                    part.bad = m.bad;
+                    if let (true, Some(b)) = (m.outside, &bx) {
+                        let out = c.pos.iter().enumerate().filter(|(_, p)| !b.contains(**p));
+                        part.exits.extend(out.map(|(q, _)| (c.k0 + q) as u32));
                     }
                 }
                 part

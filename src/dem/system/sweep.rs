@@ -1,16 +1,21 @@
-//! The serial contact loop's first two passes, over the listed pairs.
+//! The contact loop in three passes over a run of listed pairs (the whole
+//! list in the serial step, one chunk of it per task in the threaded one).
 //!
 //! About four in five listed pairs do not touch, in no order a branch
 //! predictor could learn, so a loop that tests and then works on each pair
 //! loses its pipeline at most pairs. Here the work is split:
 //!
-//! 1. [`find`] tests every listed pair without a branch, writes the numbers
-//!    of the touching ones one after the other into [`Touching`], and
-//!    forgets the history of the others. It reads two positions and the
-//!    pair's `Ri + Rj`, kept per pair while the list stays the same.
-//! 2. [`forces`] applies the contact law to the touching pairs, four at a
-//!    time, with no branch (the Coulomb cap is a select).
-//! 3. The caller adds the forces up, in list order (`contact_sums`).
+//! 1. [`find`] tests every pair of the run without a branch, writes the
+//!    numbers of the touching ones one after the other into [`Touching`],
+//!    and forgets the history of the others. It reads two positions and
+//!    the pair's `Ri + Rj`, kept per pair while the list stays the same
+//!    ([`Reach`]).
+//! 2. [`sums`] applies the contact law to the touching pairs, four at a
+//!    time, with no branch (the Coulomb cap is a select),
+//! 3. and hands each pair's force and torques to a [`Sink`] pair by pair
+//!    in list order: [`Totals`] adds them into the grains' arrays (serial
+//!    step), the threaded step's sink adds those of the grains its chunk
+//!    owns and defers the rest.
 //!
 //! Both passes come in two forms with the same bits: AVX2 vector
 //! instructions where the build has them (a host-CPU or x86-64-v3 build),
@@ -25,50 +30,66 @@ use super::Kinematics;
 use crate::dem::contact::{self, LawCoefficients, Tangential};
 use crate::math::{Real, V2};
 
-/// The touching pairs of one sweep, in list order (entries `0..len`), and
-/// what is kept per listed pair while the list stays the same. `pair`
-/// holds four entries more than the list has pairs, so that the vector form
-/// can always store four entries where it stands.
+/// What is kept per listed pair while the list stays the same: `Ri + Rj`
+/// and `2 min(Ri, Rj)`, for the list of `kept_for`
+/// ([`NeighborList::edits`](crate::dem::neighbor::NeighborList::edits) and
+/// length).
 #[derive(Clone, Debug, Default)]
-pub(super) struct Touching {
-    /// Touching pairs found by the last [`find`].
-    pub len: usize,
-    /// Their numbers in the list.
-    pair: Vec<u32>,
-    /// `Ri + Rj` and `2 min(Ri, Rj)` of every listed pair, for the list of
-    /// `kept_for` ([`NeighborList::edits`](crate::dem::neighbor::NeighborList::edits)
-    /// and length).
+pub(super) struct Reach {
     reach: Vec<Real>,
     dmin: Vec<Real>,
     kept_for: Option<(u64, usize)>,
 }
 
-impl Touching {
-    /// Room for `pairs` entries and the vector form's four more, and the
-    /// per-pair numbers of list `edits`.
-    fn prepare(&mut self, pairs: &[[u32; 2]], edits: u64, rad: &[Real]) {
-        let n = pairs.len() + 4;
-        if self.pair.len() < n {
-            self.pair.resize(n, 0);
+impl Reach {
+    /// The numbers of `pairs`, list `edits`, over grains of radii `rad`
+    /// (kept when they are already those of that list).
+    pub(super) fn prepare(&mut self, pairs: &[[u32; 2]], edits: u64, rad: &[Real]) {
+        if self.kept_for == Some((edits, pairs.len())) {
+            return;
         }
-        if self.kept_for != Some((edits, pairs.len())) {
-            let grains = rad.len();
-            self.reach.clear();
-            self.reach.extend(pairs.iter().map(|&[i, j]| {
-                let (i, j) = (i as usize, j as usize);
-                check(i, j, grains);
-                rad[i] + rad[j]
-            }));
-            self.reach.resize(n, 0.0);
-            self.dmin.clear();
-            self.dmin.extend(
-                pairs
-                    .iter()
-                    .map(|&[i, j]| 2.0 * rad[i as usize].min(rad[j as usize])),
-            );
-            self.kept_for = Some((edits, pairs.len()));
+        let grains = rad.len();
+        self.reach.clear();
+        self.reach.extend(pairs.iter().map(|&[i, j]| {
+            let (i, j) = (i as usize, j as usize);
+            check(i, j, grains);
+            rad[i] + rad[j]
+        }));
+        self.dmin.clear();
+        self.dmin.extend(
+            pairs
+                .iter()
+                .map(|&[i, j]| 2.0 * rad[i as usize].min(rad[j as usize])),
+        );
+        self.kept_for = Some((edits, pairs.len()));
+    }
+
+    /// The numbers of the pairs `from..` of the prepared list.
+    pub(super) fn span(&self, from: usize) -> Span<'_> {
+        Span {
+            reach: &self.reach[from..],
+            dmin: &self.dmin[from..],
         }
     }
+}
+
+/// The per-pair numbers of a run of listed pairs, from its first.
+#[derive(Clone, Copy)]
+pub(super) struct Span<'a> {
+    reach: &'a [Real],
+    dmin: &'a [Real],
+}
+
+/// The touching pairs of one sweep over a run of pairs, in list order
+/// (entries `0..len`, numbered within the run). `pair` holds four entries
+/// more than the run has pairs, so that the vector form can always store
+/// four entries where it stands.
+#[derive(Clone, Debug, Default)]
+pub(super) struct Touching {
+    /// Touching pairs found by the last [`find`].
+    pub len: usize,
+    /// Their numbers in the run.
+    pair: Vec<u32>,
 }
 
 /// The largest overlap ratio `δ / (2 min(Ri, Rj))` met so far, and its pair.
@@ -96,61 +117,110 @@ impl Worst {
     }
 }
 
-/// Where the forces of [`sums`] go: `acc` and `tq` (torques, with
-/// friction), one entry per grain.
+/// Where the forces of [`sums`] go, pair by pair in list order.
+pub(super) trait Sink {
+    /// Whether the sink has an entry for every grain below `n` (forces,
+    /// and torques when `spin`).
+    fn holds(&self, n: usize, spin: bool) -> bool;
+
+    /// Add `f` into grain `i`'s force and subtract it from `j`'s.
+    ///
+    /// # Safety
+    /// `i` and `j` are below the `n` the sink [holds](Sink::holds).
+    unsafe fn force(&mut self, i: usize, j: usize, f: V2);
+
+    /// Subtract `ti` from grain `i`'s torque and `tj` from `j`'s; called
+    /// (with friction) right after [`Sink::force`] of the same pair.
+    ///
+    /// # Safety
+    /// As for [`Sink::force`], with torques held.
+    unsafe fn torque(&mut self, i: usize, j: usize, ti: Real, tj: Real);
+}
+
+/// The serial sink: forces into `acc` and torques (with friction) into
+/// `tq`, one entry per grain.
 pub(super) struct Totals<'a> {
     pub acc: &'a mut [V2],
     pub tq: &'a mut [Real],
-    pub worst: Worst,
 }
 
-/// Pass 1: write the touching pairs of `pairs` (list `edits`) into `t`,
+impl Sink for Totals<'_> {
+    fn holds(&self, n: usize, spin: bool) -> bool {
+        self.acc.len() >= n && (!spin || self.tq.len() >= n)
+    }
+
+    #[inline(always)]
+    unsafe fn force(&mut self, i: usize, j: usize, f: V2) {
+        // SAFETY: as the caller promises.
+        unsafe {
+            *self.acc.get_unchecked_mut(i) += f;
+            *self.acc.get_unchecked_mut(j) -= f;
+        }
+    }
+
+    #[inline(always)]
+    unsafe fn torque(&mut self, i: usize, j: usize, ti: Real, tj: Real) {
+        // SAFETY: as the caller promises.
+        unsafe {
+            *self.tq.get_unchecked_mut(i) -= ti;
+            *self.tq.get_unchecked_mut(j) -= tj;
+        }
+    }
+}
+
+/// Pass 1: write the touching pairs of `pairs` (numbers `r`) into `t`,
 /// with `δ > 0` as [`contact::pair`] decides it (`|d|² ≥ (Ri + Rj)²`
 /// fails, NaN included), and set the history of every other pair to zero.
 pub(super) fn find<T: Tangential>(
     pairs: &[[u32; 2]],
-    edits: u64,
+    r: Span<'_>,
     k: &Kinematics<'_>,
     xi: &mut [Real],
     t: &mut Touching,
 ) {
-    t.prepare(pairs, edits, k.rad);
+    assert!(r.reach.len() >= pairs.len() && r.dmin.len() >= pairs.len());
+    if t.pair.len() < pairs.len() + 4 {
+        t.pair.resize(pairs.len() + 4, 0);
+    }
     let xi = if T::ON { &mut xi[..pairs.len()] } else { xi };
     #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
     let (done, len) = if pairs.len() < 1 << 31 {
         // SAFETY: the build enables AVX2, the pair numbers fit their
-        // 32-bit lanes, `t` has room and reach, and `xi` holds one history
-        // per pair when `T::ON`.
-        unsafe { avx2::find::<T>(pairs, k, xi, t) }
+        // 32-bit lanes, `t` has room, `r` covers the pairs, and `xi` holds
+        // one history per pair when `T::ON`.
+        unsafe { avx2::find::<T>(pairs, r, k, xi, t) }
     } else {
         (0, 0)
     };
     #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
     let (done, len) = (0, 0);
-    t.len = portable::find::<T>(pairs, done, len, k, xi, t);
+    t.len = portable::find::<T>(pairs, r, done, len, k, xi, t);
 }
 
 /// Passes 2 and 3: the law for the pairs [`find`] put in `t`, advancing
-/// their histories, and the forces and torques added into `out`, pair by
-/// pair in list order.
-pub(super) fn sums<T: Tangential>(
+/// their histories, the forces and torques into `out`, pair by pair in
+/// list order, and the overlaps offered to `worst` in the same order.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn sums<T: Tangential, S: Sink>(
     law: &LawCoefficients,
     pairs: &[[u32; 2]],
+    r: Span<'_>,
     k: &Kinematics<'_>,
     xi: &mut [Real],
     t: &Touching,
-    out: &mut Totals<'_>,
+    out: &mut S,
+    worst: &mut Worst,
 ) {
     let n = k.pos.len();
-    assert!(k.vel.len() >= n && k.rad.len() >= n && out.acc.len() >= n);
-    assert!(!T::ON || (k.omega.len() >= n && out.tq.len() >= n));
+    assert!(k.vel.len() >= n && k.rad.len() >= n && out.holds(n, T::ON));
+    assert!(!T::ON || k.omega.len() >= n);
     #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
     // SAFETY: the build enables AVX2; `find` checked these pairs' indices
     // against `n`, which every array holds (above), and made the room.
-    let done = unsafe { avx2::sums::<T>(law, pairs, k, xi, t, out) };
+    let done = unsafe { avx2::sums::<T, S>(law, pairs, r, k, xi, t, out, worst) };
     #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
     let done = 0;
-    portable::sums::<T>(law, pairs, done, k, xi, t, out);
+    portable::sums::<T, S>(law, pairs, r, done, k, xi, t, out, worst);
 }
 
 /// The panic of a pair that names a grain beyond the arrays.
@@ -169,6 +239,7 @@ mod portable {
     /// returns the count after all pairs.
     pub(super) fn find<T: Tangential>(
         pairs: &[[u32; 2]],
+        r: Span<'_>,
         from: usize,
         mut len: usize,
         k: &Kinematics<'_>,
@@ -179,7 +250,7 @@ mod portable {
         for (p, &[i, j]) in pairs.iter().enumerate().skip(from) {
             let (i, j) = (i as usize, j as usize);
             check(i, j, n);
-            let rs = t.reach[p];
+            let rs = r.reach[p];
             // Apart: `r2 ≥ rs²`, ordered (a NaN pair goes on to the law).
             let apart = (k.pos[i] - k.pos[j]).norm2() >= rs * rs;
             if T::ON && apart {
@@ -192,14 +263,17 @@ mod portable {
     }
 
     /// Passes 2 and 3 from touching pair `from` on.
-    pub(super) fn sums<T: Tangential>(
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn sums<T: Tangential, S: Sink>(
         law: &LawCoefficients,
         pairs: &[[u32; 2]],
+        r: Span<'_>,
         from: usize,
         k: &Kinematics<'_>,
         xi: &mut [Real],
         t: &Touching,
-        out: &mut Totals<'_>,
+        out: &mut S,
+        worst: &mut Worst,
     ) {
         for &p in &t.pair[from..t.len] {
             let p = p as usize;
@@ -207,24 +281,26 @@ mod portable {
             let (iu, ju) = (i as usize, j as usize);
             let (si, sj) = (k.side::<T>(iu), k.side::<T>(ju));
             let d = si.pos - sj.pos;
-            let r = d.norm2().sqrt();
+            let dist = d.norm2().sqrt();
             let mut dummy = 0.0;
             let x = if T::ON { &mut xi[p] } else { &mut dummy };
             let f = contact::law::<T>(
                 law,
-                t.reach[p] - r,
-                (1.0 / r) * d,
+                r.reach[p] - dist,
+                (1.0 / dist) * d,
                 si.vel - sj.vel,
                 si.radius * si.omega + sj.radius * sj.omega,
                 x,
             );
-            out.acc[iu] += f.force;
-            out.acc[ju] -= f.force;
-            if T::ON {
-                out.tq[iu] -= si.radius * f.ft;
-                out.tq[ju] -= sj.radius * f.ft;
+            // SAFETY: `k.side` checked both indices against the grain
+            // count, which `out` holds (`sums`).
+            unsafe {
+                out.force(iu, ju, f.force);
+                if T::ON {
+                    out.torque(iu, ju, si.radius * f.ft, sj.radius * f.ft);
+                }
             }
-            out.worst.offer(f.delta, t.dmin[p], [i, j]);
+            worst.offer(f.delta, r.dmin[p], [i, j]);
         }
     }
 }
@@ -303,11 +379,12 @@ mod avx2 {
     ///
     /// # Safety
     /// AVX2 must be available, there must be fewer than 2³¹ pairs, `t` must
-    /// have room and reach for them, and `xi` must hold one history per
-    /// pair when `T::ON`.
+    /// have room for them, `r` must cover them, and `xi` must hold one
+    /// history per pair when `T::ON`.
     #[target_feature(enable = "avx2")]
     pub(super) unsafe fn find<T: Tangential>(
         pairs: &[[u32; 2]],
+        r: Span<'_>,
         k: &Kinematics<'_>,
         xi: &mut [Real],
         t: &mut Touching,
@@ -333,7 +410,7 @@ mod avx2 {
             }
             let (iv, jv) = grains(pairs, [0, 1, 2, 3].map(|l| 4 * q + l));
             let [_, _, r2] = separation(k.pos, iv, jv);
-            let rs = _mm256_loadu_pd(t.reach.as_ptr().add(4 * q));
+            let rs = _mm256_loadu_pd(r.reach.as_ptr().add(4 * q));
             // Apart: `r2 ≥ rs²`, ordered (a NaN pair goes on to the law).
             let apart = _mm256_cmp_pd::<_CMP_GE_OQ>(r2, _mm256_mul_pd(rs, rs));
             if T::ON {
@@ -357,13 +434,16 @@ mod avx2 {
     /// pairs, and every array of `k` and `out` must hold every grain the
     /// pairs name.
     #[target_feature(enable = "avx2")]
-    pub(super) unsafe fn sums<T: Tangential>(
+    #[allow(clippy::too_many_arguments)]
+    pub(super) unsafe fn sums<T: Tangential, S: Sink>(
         law: &LawCoefficients,
         pairs: &[[u32; 2]],
+        r: Span<'_>,
         k: &Kinematics<'_>,
         xi: &mut [Real],
         t: &Touching,
-        out: &mut Totals<'_>,
+        out: &mut S,
+        worst: &mut Worst,
     ) -> usize {
         let fours = t.len / 4;
         let one = _mm256_set1_pd(1.0);
@@ -376,7 +456,6 @@ mod avx2 {
             _mm256_set1_pd(law.mu_p),
             _mm256_set1_pd(law.dt),
         );
-        let acc = out.acc.as_mut_ptr().cast::<Real>();
         let mut ti = [0.0; 4];
         let mut tj = [0.0; 4];
         for q in 0..fours {
@@ -385,10 +464,10 @@ mod avx2 {
             let (iv, jv) = grains(pairs, pv);
             // contact::pair: d, r, n = (1/r) d, g = vi − vj; then the law.
             let [dx, dy, r2] = separation(k.pos, iv, jv);
-            let r = _mm256_sqrt_pd(r2);
-            let inv = _mm256_div_pd(one, r);
+            let dist = _mm256_sqrt_pd(r2);
+            let inv = _mm256_div_pd(one, dist);
             let (nx, ny) = (_mm256_mul_pd(inv, dx), _mm256_mul_pd(inv, dy));
-            let delta = _mm256_sub_pd(load4(&t.reach, pv), r);
+            let delta = _mm256_sub_pd(load4(r.reach, pv), dist);
             let (vxi, vyi) = load4_v2(k.vel, iv);
             let (vxj, vyj) = load4_v2(k.vel, jv);
             let (gx, gy) = (_mm256_sub_pd(vxi, vxj), _mm256_sub_pd(vyi, vyj));
@@ -429,33 +508,29 @@ mod avx2 {
             }
             // The forces as (x, y) of the pairs 0 and 2, and of 1 and 3.
             let (even, odd) = (_mm256_unpacklo_pd(fx, fy), _mm256_unpackhi_pd(fx, fy));
-            let f = [
-                _mm256_castpd256_pd128(even),
-                _mm256_castpd256_pd128(odd),
-                _mm256_extractf128_pd::<1>(even),
-                _mm256_extractf128_pd::<1>(odd),
-            ];
+            let mut f = [V2::ZERO; 4];
+            let fp = f.as_mut_ptr().cast::<Real>();
+            _mm_storeu_pd(fp, _mm256_castpd256_pd128(even));
+            _mm_storeu_pd(fp.add(2), _mm256_castpd256_pd128(odd));
+            _mm_storeu_pd(fp.add(4), _mm256_extractf128_pd::<1>(even));
+            _mm_storeu_pd(fp.add(6), _mm256_extractf128_pd::<1>(odd));
             for l in 0..4 {
-                let (a, b) = (acc.add(2 * iv[l]), acc.add(2 * jv[l]));
-                _mm_storeu_pd(a, _mm_add_pd(_mm_loadu_pd(a), f[l]));
-                _mm_storeu_pd(b, _mm_sub_pd(_mm_loadu_pd(b), f[l]));
+                out.force(iv[l], jv[l], f[l]);
                 if T::ON {
-                    *out.tq.get_unchecked_mut(iv[l]) -= ti[l];
-                    *out.tq.get_unchecked_mut(jv[l]) -= tj[l];
+                    out.torque(iv[l], jv[l], ti[l], tj[l]);
                 }
             }
             // Lanes that may beat the worst so far (a superset: the worst
             // only grows), offered one by one in order.
-            let dmin = load4(&t.dmin, pv);
-            let bar = _mm256_mul_pd(_mm256_mul_pd(_mm256_set1_pd(out.worst.ratio), dmin), filter);
+            let dmin = load4(r.dmin, pv);
+            let bar = _mm256_mul_pd(_mm256_mul_pd(_mm256_set1_pd(worst.ratio), dmin), filter);
             let may = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_GT_OQ>(delta, bar));
             if may != 0 {
                 let mut d = [0.0; 4];
                 _mm256_storeu_pd(d.as_mut_ptr(), delta);
                 for l in 0..4 {
                     if may & (1 << l) != 0 {
-                        out.worst
-                            .offer(d[l], t.dmin[pv[l]], *pairs.get_unchecked(pv[l]));
+                        worst.offer(d[l], r.dmin[pv[l]], *pairs.get_unchecked(pv[l]));
                     }
                 }
             }
@@ -574,23 +649,26 @@ mod tests {
         let n = s.pos.len();
         let (mut acc, mut tq, mut xi) = (vec![V2::ZERO; n], vec![0.0; n], s.xi.clone());
         let mut t = Touching::default();
+        let mut reach = Reach::default();
+        reach.prepare(&s.pairs, 0, &s.rad);
+        let r = reach.span(0);
         let mut out = Totals {
             acc: &mut acc,
             tq: &mut tq,
-            worst: Worst {
-                ratio: 0.01,
-                pair: None,
-            },
+        };
+        let mut worst = Worst {
+            ratio: 0.01,
+            pair: None,
         };
         if wide {
-            find::<T>(&s.pairs, 0, k, &mut xi, &mut t);
-            sums::<T>(law, &s.pairs, k, &mut xi, &t, &mut out);
+            find::<T>(&s.pairs, r, k, &mut xi, &mut t);
+            sums::<T, _>(law, &s.pairs, r, k, &mut xi, &t, &mut out, &mut worst);
         } else {
-            t.prepare(&s.pairs, 0, &s.rad);
-            t.len = portable::find::<T>(&s.pairs, 0, 0, k, &mut xi, &mut t);
-            portable::sums::<T>(law, &s.pairs, 0, k, &mut xi, &t, &mut out);
+            t.pair.resize(s.pairs.len() + 4, 0);
+            t.len = portable::find::<T>(&s.pairs, r, 0, 0, k, &mut xi, &mut t);
+            portable::sums::<T, _>(law, &s.pairs, r, 0, k, &mut xi, &t, &mut out, &mut worst);
         }
-        let worst = (out.worst.ratio, out.worst.pair);
+        let worst = (worst.ratio, worst.pair);
         Result {
             acc,
             tq,
