@@ -6,11 +6,11 @@ use crate::scene::job::{JobSpec, SceneSpec};
 /// (`campaigns/jobs/reference.toml`) on one core of the development machine,
 /// as the job reports it at its end (the median of `benches/lammps.sh`,
 /// README, Performance): the rate estimates of frictionless jobs use.
-pub const GRAIN_STEPS_PER_SECOND_FRICTIONLESS: f64 = 6.4e7;
+pub const GRAIN_STEPS_PER_SECOND_FRICTIONLESS: f64 = 1.9e8;
 
 /// The same for its frictional twin (`reference-mu0.2.toml`): histories and
-/// rotation cost about 40 % more.
-pub const GRAIN_STEPS_PER_SECOND_FRICTIONAL: f64 = 4.6e7;
+/// rotation cost about 80 % more.
+pub const GRAIN_STEPS_PER_SECOND_FRICTIONAL: f64 = 1.06e8;
 
 /// The size of a job.
 #[derive(Clone, Copy, Debug, PartialEq)]
