@@ -51,7 +51,8 @@ struct Deferred {
 struct Owned<'a> {
     acc: Shared<V2>,
     alpha: Shared<Real>,
-    n: usize,
+    /// Lengths of `acc` and `alpha`.
+    lens: (usize, usize),
     owner: &'a [u32],
     owner_base: usize,
     chunk: u32,
@@ -68,15 +69,16 @@ impl Owned<'_> {
 }
 
 impl sweep::Sink for Owned<'_> {
-    fn holds(&self, n: usize, _spin: bool) -> bool {
-        self.n >= n
+    fn holds(&self, n: usize, spin: bool) -> bool {
+        self.lens.0 >= n && (!spin || self.lens.1 >= n)
     }
 
     #[inline(always)]
     unsafe fn force(&mut self, i: usize, j: usize, f: V2) {
         for (side, k) in [i, j].into_iter().enumerate() {
             if self.owns(k) {
-                // SAFETY: `k < n` (the caller), and this chunk owns grain `k`.
+                // SAFETY: `k` is below the held length (the caller), and this
+                // chunk owns grain `k`.
                 let a = unsafe { self.acc.at(k) };
                 if side == 0 {
                     *a += f;
@@ -404,7 +406,7 @@ impl System {
         s.deferred.resize_with(chunks, Vec::new);
         s.touching.resize_with(chunks, Default::default);
         let part_a: Vec<Partial> = {
-            let n = g.len();
+            let lens = (g.acc.len(), g.alpha.len());
             let (acc, alpha) = (Shared(g.acc.as_mut_ptr()), Shared(g.alpha.as_mut_ptr()));
             let k = super::Kinematics {
                 pos: &g.pos,
@@ -429,7 +431,7 @@ impl System {
                     let mut out = Owned {
                         acc,
                         alpha,
-                        n,
+                        lens,
                         owner,
                         owner_base,
                         chunk: c as u32,
