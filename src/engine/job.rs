@@ -29,9 +29,9 @@ pub struct RunOptions {
 /// environment variable [`PARALLEL_MIN_ACTIVE_VAR`] says otherwise. A
 /// threaded step meets its threads twice; with fewer active grains that
 /// costs more than the second thread saves (README, "Performance": the
-/// reference job takes 2.5 times as long on two threads as on one, a
-/// 512 000-grain jet with 30 000 active grains 1.5 times). The bits are the
-/// same either way.
+/// reference job takes twice as long on two threads as on one, a
+/// 512 000-grain jet with about 12 000 active grains 1.1–1.25 times). The
+/// bits are the same either way.
 pub const PARALLEL_MIN_ACTIVE: usize = 100_000;
 
 /// The environment variable that overrides [`PARALLEL_MIN_ACTIVE`] (`0`:
