@@ -20,7 +20,7 @@
 //! cargo bench --bench scaling -- --steps 2000  # steps after the impact (default 5000)
 //! ```
 //!
-//! Every case runs in calls of 25 steps, as a job runs between its samples.
+//! Every case runs in calls of 250 steps, as a job runs between its samples.
 //! Times are wall-clock, one case at a time; a shared machine distorts them,
 //! and the host's speed drifts over minutes, so compare ratios of one pass
 //! with care.
@@ -191,9 +191,10 @@ fn scene(r_jet: f64) -> System {
 
 /// Run `n` steps one at a time; returns (seconds, active grain-steps, cruising grain-steps).
 /// Steps per `run_on` call: a job runs in such stretches between its samples
-/// (250 steps at the job defaults), and the cruising block's owed moves are
-/// made at the end of each call.
-const CHUNK: u64 = 25;
+/// (250 steps at the job defaults: a sample every 0.5 d/u0 at Δt = 0.002),
+/// and the cruising block's owed moves are made at the end of each call.
+/// (Runs of this bench up to a71c3aa called every 25 steps.)
+const CHUNK: u64 = 250;
 
 /// Run `n` steps; (seconds, active grain-steps, cruising grain-steps). The
 /// counts are taken at the start of every chunk, for all its steps.
@@ -275,7 +276,7 @@ fn report(rows: &[Row], steps: u64) {
         "# Scaling with the jet's width\n\n\
          `cargo bench --bench scaling` ({}, `PHYSICS_VERSION` {}). Frictionless bi-disperse jet, φ̃0 = 0.9, \
          grain count 8000 (R_jet/15)², exit box scaled with R_jet; {steps} steps (Δt = 0.002) after the impact. \
-         Wall-clock times, one case at a time.\n\n\
+         Calls of {CHUNK} steps. Wall-clock times, one case at a time.\n\n\
          | R_jet | threads | grains | free flight (ns/grain-step) | dense (ns/grain-step) | dense ÷ smallest | after impact (s) | active share | peak memory (B/grain) | state digest |\n\
          |---|---|---|---|---|---|---|---|---|---|\n",
         granjet::build_info::ENGINE_VERSION,
