@@ -20,7 +20,7 @@
 //! cargo bench --bench scaling -- --steps 2000  # steps after the impact (default 5000)
 //! ```
 //!
-//! Every case runs in calls of 250 steps, as a job runs between its samples.
+//! Every case runs in calls of 25 steps (a job runs 250 between its samples).
 //! Times are wall-clock, one case at a time; a shared machine distorts them,
 //! and the host's speed drifts over minutes, so compare ratios of one pass
 //! with care.
@@ -190,11 +190,13 @@ fn scene(r_jet: f64) -> System {
 }
 
 /// Run `n` steps one at a time; returns (seconds, active grain-steps, cruising grain-steps).
-/// Steps per `run_on` call: a job runs in such stretches between its samples
-/// (250 steps at the job defaults: a sample every 0.5 d/u0 at Δt = 0.002),
-/// and the cruising block's owed moves are made at the end of each call.
-/// (Runs of this bench up to a71c3aa called every 25 steps.)
-const CHUNK: u64 = 250;
+/// Steps per `run_on` call. A job runs in stretches between its samples
+/// (250 steps at the job defaults: a sample every 0.5 d/u0 at Δt = 0.002);
+/// this bench takes a tenth of that, so that the grain counts, taken at the
+/// start of each call, follow the growth of the active region closely. The
+/// cruising block's owed moves are made at the end of each call, so the
+/// bench charges them more often than a job does.
+const CHUNK: u64 = 25;
 
 /// Run `n` steps; (seconds, active grain-steps, cruising grain-steps). The
 /// counts are taken at the start of every chunk, for all its steps.
