@@ -74,41 +74,29 @@ impl sweep::Sink for Owned<'_> {
     }
 
     #[inline(always)]
-    unsafe fn force(&mut self, i: usize, j: usize, f: V2) {
-        for (side, k) in [i, j].into_iter().enumerate() {
+    unsafe fn add(&mut self, i: usize, j: usize, f: V2, tq: Option<(Real, Real)>) {
+        let (ti, tj) = tq.unwrap_or_default();
+        for (side, k, t) in [(0, i, ti), (1, j, tj)] {
             if self.owns(k) {
-                // SAFETY: `k` is below the held length (the caller), and this
-                // chunk owns grain `k`.
-                let a = unsafe { self.acc.at(k) };
-                if side == 0 {
-                    *a += f;
-                } else {
-                    *a -= f;
+                // SAFETY: `k` is below the held lengths (the caller), and
+                // this chunk owns grain `k`.
+                unsafe {
+                    let a = self.acc.at(k);
+                    if side == 0 {
+                        *a += f;
+                    } else {
+                        *a -= f;
+                    }
+                    if tq.is_some() {
+                        *self.alpha.at(k) -= t;
+                    }
                 }
             } else {
                 self.deferred.push(Deferred {
-                    ent: (k as u32) << 1 | side as u32,
+                    ent: (k as u32) << 1 | side,
                     force: f,
-                    tq: 0.0,
+                    tq: t,
                 });
-            }
-        }
-    }
-
-    /// Called right after [`Sink::force`](sweep::Sink::force) of the same
-    /// pair, whose deferred entries (if any) are the last ones.
-    #[inline(always)]
-    unsafe fn torque(&mut self, i: usize, j: usize, ti: Real, tj: Real) {
-        let (oi, oj) = (self.owns(i), self.owns(j));
-        let mut back = (!oi as usize) + (!oj as usize);
-        for (k, t, own) in [(i, ti, oi), (j, tj, oj)] {
-            if own {
-                // SAFETY: as for `force`.
-                unsafe { *self.alpha.at(k) -= t };
-            } else {
-                let at = self.deferred.len() - back;
-                self.deferred[at].tq = t;
-                back -= 1;
             }
         }
     }

@@ -123,18 +123,14 @@ pub(super) trait Sink {
     /// and torques when `spin`).
     fn holds(&self, n: usize, spin: bool) -> bool;
 
-    /// Add `f` into grain `i`'s force and subtract it from `j`'s.
+    /// Add `f` into grain `i`'s force and subtract it from `j`'s; with
+    /// friction (`tq = Some((ti, tj))`), subtract `ti` from `i`'s torque and
+    /// `tj` from `j`'s.
     ///
     /// # Safety
-    /// `i` and `j` are below the `n` the sink [holds](Sink::holds).
-    unsafe fn force(&mut self, i: usize, j: usize, f: V2);
-
-    /// Subtract `ti` from grain `i`'s torque and `tj` from `j`'s; called
-    /// (with friction) right after [`Sink::force`] of the same pair.
-    ///
-    /// # Safety
-    /// As for [`Sink::force`], with torques held.
-    unsafe fn torque(&mut self, i: usize, j: usize, ti: Real, tj: Real);
+    /// `i` and `j` are below the `n` the sink [holds](Sink::holds), torques
+    /// included when given.
+    unsafe fn add(&mut self, i: usize, j: usize, f: V2, tq: Option<(Real, Real)>);
 }
 
 /// The serial sink: forces into `acc` and torques (with friction) into
@@ -150,20 +146,15 @@ impl Sink for Totals<'_> {
     }
 
     #[inline(always)]
-    unsafe fn force(&mut self, i: usize, j: usize, f: V2) {
+    unsafe fn add(&mut self, i: usize, j: usize, f: V2, tq: Option<(Real, Real)>) {
         // SAFETY: as the caller promises.
         unsafe {
             *self.acc.get_unchecked_mut(i) += f;
             *self.acc.get_unchecked_mut(j) -= f;
-        }
-    }
-
-    #[inline(always)]
-    unsafe fn torque(&mut self, i: usize, j: usize, ti: Real, tj: Real) {
-        // SAFETY: as the caller promises.
-        unsafe {
-            *self.tq.get_unchecked_mut(i) -= ti;
-            *self.tq.get_unchecked_mut(j) -= tj;
+            if let Some((ti, tj)) = tq {
+                *self.tq.get_unchecked_mut(i) -= ti;
+                *self.tq.get_unchecked_mut(j) -= tj;
+            }
         }
     }
 }
@@ -295,10 +286,8 @@ mod portable {
             // SAFETY: `k.side` checked both indices against the grain
             // count, which `out` holds (`sums`).
             unsafe {
-                out.force(iu, ju, f.force);
-                if T::ON {
-                    out.torque(iu, ju, si.radius * f.ft, sj.radius * f.ft);
-                }
+                let tq = T::ON.then_some((si.radius * f.ft, sj.radius * f.ft));
+                out.add(iu, ju, f.force, tq);
             }
             worst.offer(f.delta, r.dmin[p], [i, j]);
         }
@@ -515,10 +504,7 @@ mod avx2 {
             _mm_storeu_pd(fp.add(4), _mm256_extractf128_pd::<1>(even));
             _mm_storeu_pd(fp.add(6), _mm256_extractf128_pd::<1>(odd));
             for l in 0..4 {
-                out.force(iv[l], jv[l], f[l]);
-                if T::ON {
-                    out.torque(iv[l], jv[l], ti[l], tj[l]);
-                }
+                out.add(iv[l], jv[l], f[l], T::ON.then_some((ti[l], tj[l])));
             }
             // Lanes that may beat the worst so far (a superset: the worst
             // only grows), offered one by one in order.
