@@ -26,6 +26,7 @@
 //! some 1e-13 d: the skin is never at risk.
 
 use crate::dem::grains::{Grains, Kind, PermuteScratch};
+use crate::dem::lag::Lag;
 use crate::math::{Real, V2};
 use near::{near_pairs, Probe};
 use rayon::prelude::*;
@@ -428,16 +429,22 @@ impl NeighborList {
     /// hand the cruising grains that active grains may reach over to the
     /// active part, sort the active grains by cell, list their pairs and
     /// carry histories over. `keep_history` is true for frictional scenes.
+    /// The block's positions may owe moves (`lag`): the build makes those of
+    /// the entries it reads, from the rear's end on, and the rear keeps owing
+    /// (the block's box comes from the rear's box, moved with it, and the
+    /// entries after it). The grains in `remove` must be current.
     /// With `check_cruise`, the cruising grains are also searched for pairs
     /// (by brute force; for tests of the shortcut): any found is appended.
     /// With `threads > 1` (on the current rayon pool) the pairs and their
     /// histories are found in parallel; the list is the same.
+    #[allow(clippy::too_many_arguments)]
     pub fn rebuild(
         &mut self,
         grains: &mut Grains,
         remove: &[u32],
         keep_history: bool,
         permute: &mut PermuteScratch,
+        lag: &mut Lag,
         check_cruise: bool,
         threads: usize,
     ) -> Rebuilt {
@@ -496,16 +503,23 @@ impl NeighborList {
         // measured entry (the front, past it, is where the block changes).
         let margin = nb0 / 16 + 256;
         let end = s.first_measured.min(prefix).saturating_sub(margin);
-        let rear = match s
+        let kept = s
             .rear
             .take()
-            .filter(|r| r.end <= prefix && r.end + margin >= end)
-        {
-            Some(r) => r,
-            None => Rear {
-                end,
-                bounds: PointBox::of(&grains.pos[..end]),
-            },
+            .filter(|r| !check_cruise && r.end <= prefix && r.end + margin >= end);
+        let block_pos = &mut grains.pos[..nb0];
+        let rear = match kept {
+            Some(r) => {
+                lag.catch_up_from(block_pos, r.end, threads);
+                r
+            }
+            None => {
+                lag.catch_up(block_pos, threads);
+                Rear {
+                    end,
+                    bounds: PointBox::of(&block_pos[..end]),
+                }
+            }
         };
         if nb0 > 0 {
             let mut block = rear.bounds;
@@ -519,7 +533,7 @@ impl NeighborList {
                 // The kept rear box is exact: the box of the block measured anew.
                 let mut fresh = PointBox::EMPTY;
                 for k in (0..nb0).filter(|&k| !s.gone[k]) {
-                    fresh.add(grains.pos[k]);
+                    fresh.add(lag.position(&grains.pos[..nb0], k));
                 }
                 let (a, b) = (block.bounds, fresh.bounds);
                 debug_assert!(
@@ -577,14 +591,23 @@ impl NeighborList {
             // that (with a margin far beyond the rounding of the rigid moves
             // and of the products) are kept unmeasured.
             let v = self.cruise.vel;
-            let advance = |k: usize| grains.pos[k].dot(v);
             let least = s
                 .reach
                 .iter()
-                .map(|&k| advance(k as usize))
+                .map(|&k| grains.pos[k as usize].dot(v))
                 .fold(Real::INFINITY, Real::min);
             let behind = least - 1.001 * h * v.norm2().sqrt();
-            let first = partition_point(nb0, |k| advance(k) < behind);
+            // The entries before `c` owe moves. When the last of them is
+            // behind once moved, all are (the order is by advance), and the
+            // search looks at current entries only; otherwise every entry is
+            // made current first.
+            let c = lag.current_from().expect("caught up above");
+            if c > 0 && lag.position(&grains.pos[..nb0], c - 1).dot(v) >= behind {
+                lag.catch_up(&mut grains.pos[..nb0], threads);
+            }
+            let c = lag.current_from().expect("caught up above");
+            let advance = |k: usize| grains.pos[k].dot(v);
+            let first = c + partition_point(nb0 - c, |q| advance(c + q) < behind);
             s.first_measured = first;
             prefix = prefix.min(first);
             s.keep
@@ -935,7 +958,8 @@ mod tests {
     /// A frictionless list (skin 0.08) after its first build.
     fn first_build(grains: &mut Grains) -> NeighborList {
         let mut nl = NeighborList::new(0.08);
-        nl.rebuild(grains, &[], false, &mut PermuteScratch::default(), false, 1);
+        let (permute, lag) = (&mut PermuteScratch::default(), &mut Lag::default());
+        nl.rebuild(grains, &[], false, permute, lag, false, 1);
         nl
     }
 

@@ -11,6 +11,7 @@ use crate::dem::contact::{
 };
 use crate::dem::exits::{ExitBox, ExitRecord};
 use crate::dem::grains::{Grains, Kind, PermuteScratch};
+use crate::dem::lag::Lag;
 use crate::dem::material::Material;
 use crate::dem::neighbor::{self, NeighborList};
 use crate::dem::rng::Rng;
@@ -151,16 +152,8 @@ struct Work {
     /// Bounding box `[lo, hi]` of the cruising block, moved with it; `None`
     /// after a re-ordering, until the next move measures it again.
     cruise_box: Option<[V2; 2]>,
-    /// The block's moves not yet applied to its positions: `count` times
-    /// `pos += dx` each ([`System::catch_up`]).
+    /// The block's moves not yet applied to its positions.
     lag: Lag,
-}
-
-/// Moves of the cruising block owed to its positions.
-#[derive(Clone, Copy, Debug, Default)]
-struct Lag {
-    dx: V2,
-    count: u32,
 }
 
 /// Everything a scene gives to make a [`System`].
@@ -447,27 +440,6 @@ impl Lane {
     }
 }
 
-/// `count` times `p += dx` for every `p` of `block`. Eight grains at a time,
-/// so that the additions of one grain, each waiting for the last, overlap
-/// with those of the others and the positions are read and written once.
-fn owe(block: &mut [V2], dx: V2, count: u32) {
-    let mut chunks = block.chunks_exact_mut(8);
-    for c in &mut chunks {
-        let mut q: [V2; 8] = (*c).try_into().unwrap();
-        for _ in 0..count {
-            for p in &mut q {
-                *p += dx;
-            }
-        }
-        c.copy_from_slice(&q);
-    }
-    for p in chunks.into_remainder() {
-        for _ in 0..count {
-            *p += dx;
-        }
-    }
-}
-
 /// What a position update reports, accumulated without branches so that
 /// the update loops stay straight-line code.
 #[derive(Clone, Copy, Debug, Default)]
@@ -637,9 +609,14 @@ impl System {
     /// Rebuild the pair list if the grains moved too far; delete the grains
     /// that left; resolve indices.
     fn refresh_list<T: Tangential>(&mut self) {
-        if self.nlist.stale() || !self.pending_exit.is_empty() {
-            // Both read or re-order the block's positions.
-            self.catch_up();
+        if let Some(&first) = self.pending_exit.iter().min() {
+            // The exits' records read the leaving grains' positions, and taking
+            // them out re-orders the arrays from the first: the block's entries
+            // from there on must be current. A rebuild brings those it reads
+            // up to date itself.
+            let block = &mut self.grains.pos[..self.nlist.cruising()];
+            let lag = &mut self.work.lag;
+            lag.catch_up_from(block, first as usize, self.work.threads);
         }
         if self.nlist.stale() {
             self.rebuild::<T>();
@@ -690,6 +667,7 @@ impl System {
             &remove,
             T::ON,
             &mut self.work.permute,
+            &mut self.work.lag,
             check,
             threads,
         );
@@ -701,6 +679,7 @@ impl System {
                 &[],
                 T::ON,
                 &mut self.work.permute,
+                &mut self.work.lag,
                 check,
                 threads,
             );
@@ -964,13 +943,10 @@ impl System {
         // same additions in the same order when it is made (`catch_up`), so
         // the bits are those of moving every step.
         debug_assert_eq!(k0, self.nlist.cruising());
-        let lag = self.work.lag;
-        let same = (lag.dx.x.to_bits(), lag.dx.y.to_bits()) == (dx.x.to_bits(), dx.y.to_bits());
-        if (lag.count > 0 && !same) || lag.count == u32::MAX {
+        if !self.work.lag.takes(dx) {
             self.catch_up();
         }
-        self.work.lag.dx = dx;
-        self.work.lag.count += 1;
+        self.work.lag.push(dx);
         if let Some(keep) = self.exit_box {
             // Rounding is monotonic, so the smallest of the moved positions is
             // the moved smallest one: the box stays exact as it moves, and the
@@ -994,21 +970,10 @@ impl System {
     }
 
     /// Make the block's owed moves ([`Lag`]), on the pool's threads when the
-    /// steps run on several (each grain's additions are its own).
+    /// steps run on several.
     fn catch_up(&mut self) {
-        let Lag { dx, count } = std::mem::take(&mut self.work.lag);
-        if count == 0 {
-            return;
-        }
         let block = &mut self.grains.pos[..self.nlist.cruising()];
-        if self.work.threads > 1 {
-            use rayon::prelude::*;
-            block
-                .par_chunks_mut(1 << 14)
-                .for_each(|c| owe(c, dx, count));
-        } else {
-            owe(block, dx, count);
-        }
+        self.work.lag.catch_up(block, self.work.threads);
     }
 
     fn ab2_update<T: Tangential>(&mut self) {
