@@ -18,13 +18,22 @@
 //! cargo bench --bench scaling                  # all cases, results/bench/scaling.{md,csv}
 //! cargo bench --bench scaling -- --max-r 60    # skip the 512k-grain case
 //! cargo bench --bench scaling -- --steps 2000  # steps after the impact (default 5000)
+//! cargo bench --bench scaling -- --repeats 5   # rounds of every case (default 3)
 //! ```
+//!
+//! The rounds run every case in turn, so that a drift of the host's speed
+//! reaches all cases alike; the table gives the median of the rounds and,
+//! for the ratios (each taken within one round), their min–max too.
 //!
 //! Every case runs in calls of 25 steps (a job runs 250 between its samples).
 //! Times are wall-clock, one case at a time; a shared machine distorts them,
 //! and the host's speed drifts over minutes, so compare ratios of one pass
 //! with care.
 
+#[path = "../tests/common/mod.rs"]
+mod common;
+
+use common::median;
 use granjet::dem::system::System;
 use granjet::scene::build::Scene;
 use granjet::scene::job::JobSpec;
@@ -40,8 +49,9 @@ fn main() {
         .skip(1)
         .filter(|a| a != "--bench")
         .collect();
-    const FLAGS: [&str; 4] = ["--steps", "--case", "--threads", "--max-r"];
-    const USAGE: &str = "usage: cargo bench --bench scaling -- [--steps N] [--max-r R] \
+    const FLAGS: [&str; 5] = ["--steps", "--case", "--threads", "--max-r", "--repeats"];
+    const USAGE: &str =
+        "usage: cargo bench --bench scaling -- [--steps N] [--max-r R] [--repeats N] \
                          (all cases, writes results/bench/scaling.{md,csv}), \
                          or [--case R_JET --threads T --steps N] (one case, prints its CSV row)";
     for pair in args.chunks(2) {
@@ -73,22 +83,24 @@ fn main() {
         return;
     }
     let max_r = value("--max-r").unwrap_or(120.0);
+    let repeats = value("--repeats").unwrap_or(3.0).max(1.0) as usize;
+    let radii: Vec<f64> = RADII.into_iter().filter(|&r| r <= max_r).collect();
+    let widest = radii.iter().copied().fold(0.0, f64::max);
+    let cases: Vec<(f64, usize)> = radii
+        .iter()
+        .flat_map(|&r| {
+            let threads: &[usize] = if r == widest { &[1, 2] } else { &[1] };
+            threads.iter().map(move |&t| (r, t))
+        })
+        .collect();
     let exe = std::env::current_exe().unwrap();
-    let mut rows = Vec::new();
-    for r in RADII.into_iter().filter(|&r| r <= max_r) {
-        let threads: &[usize] = if r
-            == RADII
-                .iter()
-                .copied()
-                .filter(|&x| x <= max_r)
-                .fold(0.0, f64::max)
-        {
-            &[1, 2]
-        } else {
-            &[1]
-        };
-        for &t in threads {
-            eprintln!("[scaling] R_jet = {r}, {t} thread(s), {steps} steps after the impact");
+    let mut rounds = Vec::new();
+    for round in 1..=repeats {
+        let mut rows = Vec::new();
+        for &(r, t) in &cases {
+            eprintln!(
+                "[scaling {round}/{repeats}] R_jet = {r}, {t} thread(s), {steps} steps after the impact"
+            );
             let out = Command::new(&exe)
                 .args(["--case", &r.to_string(), "--threads", &t.to_string()])
                 .args(["--steps", &steps.to_string()])
@@ -102,8 +114,9 @@ fn main() {
             let line = String::from_utf8(out.stdout).unwrap();
             rows.push(Row::parse(line.trim()));
         }
+        rounds.push(rows);
     }
-    report(&rows, steps);
+    report(&rounds, steps);
 }
 
 /// One case's results, as the child prints them (one CSV line).
@@ -263,58 +276,94 @@ fn case(r_jet: f64, threads: usize, steps: u64) {
     println!("{}", row.csv());
 }
 
-fn report(rows: &[Row], steps: u64) {
-    let mut csv = String::from(Row::HEADER);
-    csv.push('\n');
-    for r in rows {
-        csv.push_str(&r.csv());
-        csv.push('\n');
+/// Median of `v`, and min–max, as text with `digits` decimals.
+fn spread(v: &[f64], digits: usize) -> String {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    let median = median(&s);
+    if s.len() == 1 {
+        format!("{median:.digits$}")
+    } else {
+        format!(
+            "{median:.digits$} ({:.digits$}–{:.digits$})",
+            s[0],
+            s[s.len() - 1]
+        )
     }
-    let base = rows
+}
+
+fn report(rounds: &[Vec<Row>], steps: u64) {
+    let mut csv = format!("round,{}\n", Row::HEADER);
+    for (q, rows) in rounds.iter().enumerate() {
+        for r in rows {
+            csv.push_str(&format!("{},{}\n", q + 1, r.csv()));
+        }
+    }
+    // Case `i` of every round, and the base (the first one-thread case) of each.
+    let of = |i: usize| -> Vec<&Row> { rounds.iter().map(|rows| &rows[i]).collect() };
+    let base = rounds[0]
         .iter()
-        .find(|r| r.threads == 1)
+        .position(|r| r.threads == 1)
         .expect("a one-thread case");
     let mut md = format!(
         "# Scaling with the jet's width\n\n\
          `cargo bench --bench scaling` ({}, `PHYSICS_VERSION` {}). Frictionless bi-disperse jet, φ̃0 = 0.9, \
          grain count 8000 (R_jet/15)², exit box scaled with R_jet; {steps} steps (Δt = 0.002) after the impact. \
-         Calls of {CHUNK} steps. Wall-clock times, one case at a time.\n\n\
+         Calls of {CHUNK} steps. Wall-clock times, one case at a time, {} rounds of every case in turn: \
+         medians, with the min–max over the rounds; a ratio is taken within each round.\n\n\
          | R_jet | threads | grains | free flight (ns/grain-step) | dense (ns/grain-step) | dense ÷ smallest | after impact (s) | active share | peak memory (B/grain) | state digest |\n\
          |---|---|---|---|---|---|---|---|---|---|\n",
         granjet::build_info::ENGINE_VERSION,
-        granjet::PHYSICS_VERSION
+        granjet::PHYSICS_VERSION,
+        rounds.len()
     );
-    for r in rows {
+    let field = |i: usize, f: fn(&Row) -> f64| -> Vec<f64> { of(i).iter().map(|r| f(r)).collect() };
+    for i in 0..rounds[0].len() {
+        let rows = of(i);
+        let r = rows[0];
+        assert!(
+            rows.iter().all(|x| x.digest == r.digest),
+            "R_jet = {}: the rounds end in different states",
+            r.r_jet
+        );
+        let ratio: Vec<f64> = rounds
+            .iter()
+            .map(|rows| rows[i].dense_ns / rows[base].dense_ns)
+            .collect();
         writeln!(
             md,
-            "| {} | {} | {} | {:.2} | {:.1} | {:.2} | {:.2} | {:.1} % | {:.0} | `{}` |",
+            "| {} | {} | {} | {} | {} | {} | {} | {:.1} % | {:.0} | `{}` |",
             r.r_jet,
             r.threads,
             r.grains,
-            r.free_ns,
-            r.dense_ns,
-            r.dense_ns / base.dense_ns,
-            r.after_s,
+            spread(&field(i, |r| r.free_ns), 2),
+            spread(&field(i, |r| r.dense_ns), 1),
+            spread(&ratio, 2),
+            spread(&field(i, |r| r.after_s), 2),
             100.0 * r.active_share,
-            r.bytes_per_grain,
+            median(&field(i, |r| r.bytes_per_grain)),
             r.digest
         )
         .unwrap();
     }
-    if let (Some(one), Some(two)) = (
-        rows.iter().rev().find(|r| r.threads == 1),
-        rows.iter().rev().find(|r| r.threads == 2),
-    ) {
+    let last = |t: usize| rounds[0].iter().rposition(|r| r.threads == t);
+    if let (Some(one), Some(two)) = (last(1), last(2)) {
+        let (a, b) = (of(one), of(two));
+        let speedup: Vec<f64> = a
+            .iter()
+            .zip(&b)
+            .map(|(a, b)| a.after_s / b.after_s)
+            .collect();
         writeln!(
             md,
-            "\nThreads at R_jet = {} ({} grains): 2 threads take {:.2} s after the impact against {:.2} s on 1, \
-             a speed-up of **{:.2}×**; the states are {}.",
-            two.r_jet,
-            two.grains,
-            two.after_s,
-            one.after_s,
-            one.after_s / two.after_s,
-            if one.digest == two.digest {
+            "\nThreads at R_jet = {} ({} grains): 2 threads take {} s after the impact against {} s on 1, \
+             a speed-up of **{}×** (each round's ratio); the states are {}.",
+            b[0].r_jet,
+            b[0].grains,
+            spread(&field(two, |r| r.after_s), 2),
+            spread(&field(one, |r| r.after_s), 2),
+            spread(&speedup, 2),
+            if a[0].digest == b[0].digest {
                 "bit-identical"
             } else {
                 "DIFFERENT"

@@ -194,8 +194,8 @@ mod tests {
             let c = lag.current_from().expect("caught up from some entry");
             assert!(c <= from, "current from {c}, asked {from}");
             assert_eq!(&block[c..], &want[c..]);
-            for k in 0..block.len() {
-                assert_eq!(lag.position(&block, k), want[k], "entry {k}");
+            for (k, &w) in want.iter().enumerate() {
+                assert_eq!(lag.position(&block, k), w, "entry {k}");
             }
         }
         assert!(
