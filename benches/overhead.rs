@@ -29,18 +29,19 @@ mod common;
 
 use common::median;
 use granjet::engine::job::{run_job, RunOptions};
-use granjet::engine::run::{process_cpu, Outcome, Report};
+use granjet::engine::run::{process_cpu, thread_cpu, Outcome, Report};
 use granjet::scene::build::Scene;
 use granjet::scene::job::JobSpec;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-/// (wall s, cpu s, what `f` returns) of `f`.
-fn measure<T>(f: impl FnOnce() -> T) -> (f64, f64, T) {
-    let (c0, t0) = (process_cpu(), Instant::now());
+/// (wall s, cpu s of every thread, cpu s of this thread, what `f` returns) of `f`.
+fn measure<T>(f: impl FnOnce() -> T) -> (f64, f64, f64, T) {
+    let (c0, m0, t0) = (process_cpu(), thread_cpu(), Instant::now());
     let out = f();
-    (t0.elapsed().as_secs_f64(), process_cpu() - c0, out)
+    let wall = t0.elapsed().as_secs_f64();
+    (wall, process_cpu() - c0, thread_cpu() - m0, out)
 }
 
 fn spread(v: &[f64]) -> (f64, f64, f64) {
@@ -91,16 +92,18 @@ fn main() {
          in wall and in CPU time (every thread); these two runs are apart in time and so take the host's drift. In the job's own run: \
          its CPU time outside the DEM core's steps and outside the in-job measurement (frames, telemetry, checkpoints, \
          the join, progress, set-up), and the measurement's, each against the DEM core's CPU time in the same run \
-         (thread CPU clocks around the steps and the samples). Min / median / max over {repeats} repeats.\n\n\
-         | job | job wall (s) | bare wall (s) | against bare, wall | against bare, CPU | **engine overhead, in the run** | in-job measurement, in the run |\n\
-         |---|---|---|---|---|---|---|\n",
+         (thread CPU clocks around the steps and the samples), split into the job's own thread (what a job's \
+         wall time pays when the frame writer has a core of its own) and the other threads (the frame writer: \
+         deflate and HDF5). Min / median / max over {repeats} repeats.\n\n\
+         | job | job wall (s) | bare wall (s) | against bare, wall | against bare, CPU | **engine overhead, in the run** | on the job's thread | on the writer's | in-job measurement, in the run |\n\
+         |---|---|---|---|---|---|---|---|---|\n",
         granjet::build_info::ENGINE_VERSION,
         granjet::PHYSICS_VERSION
     );
     for job in &jobs {
         let name = job.file_stem().unwrap().to_string_lossy().to_string();
         let (mut jw, mut bw, mut ow, mut oc) = (vec![], vec![], vec![], vec![]);
-        let (mut split, mut meas) = (vec![], vec![]);
+        let (mut split, mut meas, mut own, mut writer) = (vec![], vec![], vec![], vec![]);
         for r in 1..=repeats {
             let dir = work.join(&name);
             let job_run = || {
@@ -115,7 +118,7 @@ fn main() {
                 measure(|| bare(job))
             };
             // Alternate which goes first, so that an order effect cancels.
-            let ((w1, c1, job), (w2, c2, left2)) = if r % 2 == 1 {
+            let ((w1, c1, m1, job), (w2, c2, _, left2)) = if r % 2 == 1 {
                 let a = job_run();
                 (a, bare_run())
             } else {
@@ -135,11 +138,15 @@ fn main() {
                 .dem_cpu
                 .expect("one thread: the steps run on the job's thread");
             split.push((c1 - dem - job.measure_cpu) / dem);
+            own.push((m1 - dem - job.measure_cpu) / dem);
+            writer.push((c1 - m1) / dem);
             meas.push(job.measure_cpu / dem);
             eprintln!(
-                "[overhead {name} {r}/{repeats}] in the job: DEM core {dem:.2} s CPU, measurement {:.2} s, the rest {:.2} s",
+                "[overhead {name} {r}/{repeats}] in the job: DEM core {dem:.2} s CPU, measurement {:.2} s, the rest {:.3} s ({:.3} s on the job's thread, {:.3} s on the others)",
                 job.measure_cpu,
-                c1 - dem - job.measure_cpu
+                c1 - dem - job.measure_cpu,
+                m1 - dem - job.measure_cpu,
+                c1 - m1
             );
             jw.push(w1);
             bw.push(w2);
@@ -161,12 +168,14 @@ fn main() {
         };
         writeln!(
             md,
-            "| `{name}` | {} | {} | {} | {} | {} | {} |",
+            "| `{name}` | {} | {} | {} | {} | {} | {} | {} | {} |",
             secs(&jw),
             secs(&bw),
             pct(&ow),
             pct(&oc),
             pct(&split),
+            pct(&own),
+            pct(&writer),
             pct(&meas)
         )
         .unwrap();

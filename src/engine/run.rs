@@ -86,8 +86,9 @@ pub struct Report {
     pub measure_cpu: f64,
 }
 
-/// CPU seconds the calling thread has used.
-fn thread_cpu() -> f64 {
+/// CPU seconds the calling thread has used: with [`process_cpu`], what splits a job's
+/// overhead between its own thread and the frame writer's (`benches/overhead.rs`).
+pub fn thread_cpu() -> f64 {
     cpu_clock(libc::CLOCK_THREAD_CPUTIME_ID)
 }
 
