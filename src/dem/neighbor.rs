@@ -501,7 +501,11 @@ impl NeighborList {
         // earlier build while those entries are the same grains, else
         // measured anew up to some way behind the last build's first
         // measured entry (the front, past it, is where the block changes).
-        let margin = nb0 / 16 + 256;
+        // Every build reads the margin; a rear measured anew reads the whole
+        // block, once the front has moved back by the margin. A 64th of the
+        // block balances the two on wide jets (at 512k grains the bench's
+        // instructions fell 1.1 % from a 16th; a 256th gave no fewer).
+        let margin = nb0 / 64 + 256;
         let end = s.first_measured.min(prefix).saturating_sub(margin);
         let kept = s
             .rear
