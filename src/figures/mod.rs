@@ -24,7 +24,7 @@ use serde::{Deserialize, Deserializer};
 
 use plot::{
     render_png, render_svg, Color, Content, Corner, Disk, Figure, Panel, Segment, Series, Shape,
-    Style, PALETTE,
+    Style, INSET_SIZE, PALETTE,
 };
 
 // ---------------------------------------------------------------------------
@@ -964,6 +964,29 @@ struct PanelB {
     inset: Option<Box<PanelB>>,
 }
 
+/// A panel's drawn points in axis units and its x and y spans ([`PanelB::frame`]).
+type Frame = (Vec<(f64, f64)>, Span, Span);
+
+/// How many of `pts` (axis units) fall in the `fw` × `fh` fraction of the
+/// plotting area at `corner`.
+fn covered(pts: &[(f64, f64)], xr: &Span, yr: &Span, corner: Corner, fw: f64, fh: f64) -> usize {
+    let (left, top) = match corner {
+        Corner::UpperLeft => (true, true),
+        Corner::UpperRight => (false, true),
+        Corner::LowerLeft => (true, false),
+        Corner::LowerRight => (false, false),
+    };
+    pts.iter()
+        .filter(|p| {
+            let u = (p.0 - xr.0) / (xr.1 - xr.0);
+            let v = (p.1 - yr.0) / (yr.1 - yr.0);
+            let inx = if left { u <= fw } else { u >= 1.0 - fw };
+            let iny = if top { v >= 1.0 - fh } else { v <= fh };
+            inx && iny
+        })
+        .count()
+}
+
 /// Bounds of values (transformed to log10 on log axes).
 #[derive(Clone, Copy)]
 struct Span(f64, f64);
@@ -1143,26 +1166,10 @@ impl PanelB {
         }
     }
 
-    /// Moves the legend to the corner where it covers the fewest points
-    /// (the requested corner wins ties; the inset's corner is avoided).
-    /// `plot_px` is the approximate plotting-area size, `font` the legend
-    /// font size in pixels.
-    fn place_legend(&mut self, plot_px: (f64, f64), font: f64) {
-        let Some(pref) = self.panel.legend else {
-            return;
-        };
-        let labels: Vec<&str> = self
-            .series
-            .iter()
-            .map(|(_, s)| s.label.as_str())
-            .filter(|l| !l.is_empty())
-            .collect();
-        if labels.is_empty() {
-            return;
-        }
-        let chars = labels.iter().map(|l| l.chars().count()).max().unwrap_or(0) as f64;
-        let fw = ((chars * 0.6 * font + 3.5 * font) / plot_px.0).min(0.95);
-        let fh = ((labels.len() as f64 * 1.25 * font + 1.5 * font) / plot_px.1).min(0.95);
+    /// The drawn points in axis units (log10 on a log axis) and the axis
+    /// spans they are drawn in, or `None` when there is nothing to place
+    /// things around.
+    fn frame(&self) -> Option<Frame> {
         let pts = self.points(None);
         let (xl, yl) = (self.panel.x_log, self.panel.y_log);
         let range = |r: Option<(f64, f64)>, log: bool, k: usize| -> Span {
@@ -1179,9 +1186,96 @@ impl PanelB {
         };
         let xr = range(self.panel.x_range, xl, 0);
         let yr = range(self.panel.y_range, yl, 1);
-        if !(xr.ok() && yr.ok()) || xr.1 <= xr.0 || yr.1 <= yr.0 {
+        (xr.ok() && yr.ok() && xr.1 > xr.0 && yr.1 > yr.0).then_some((pts, xr, yr))
+    }
+
+    /// Moves the inset to a corner where it does not overlap the legend
+    /// (`legend`: its width and height as fractions of the plotting area)
+    /// if one is left, covering the fewest points there, and shrinks it from
+    /// 47 % of each side to 34 % when that frees a corner of both; the
+    /// requested corner wins ties. Called after the legend is placed, so it sees the ranges the
+    /// legend made room in.
+    fn place_inset(&mut self, legend: Option<(f64, f64)>) {
+        if self.inset.as_ref().is_none_or(|i| i.is_empty()) {
             return;
         }
+        let Some((pts, xr, yr)) = self.frame() else {
+            return;
+        };
+        let side = |c: Corner| {
+            (
+                matches!(c, Corner::UpperLeft | Corner::LowerLeft),
+                matches!(c, Corner::UpperLeft | Corner::UpperRight),
+            )
+        };
+        // The inset at `c`, `size` a side (and a small gap), overlaps the legend.
+        let clashes = |c: Corner, size: f64| match (self.panel.legend, legend) {
+            (Some(l), Some((fw, fh))) => {
+                let ((cl, ct), (ll, lt)) = (side(c), side(l));
+                let f = size + 0.03;
+                (ct == lt && f + fw > 1.0) || (cl == ll && f + fh > 1.0)
+            }
+            _ => false,
+        };
+        let pref = self.panel.inset_corner;
+        let corners = [
+            pref,
+            Corner::UpperLeft,
+            Corner::UpperRight,
+            Corner::LowerLeft,
+            Corner::LowerRight,
+        ];
+        // (clashes with the legend, points covered) of the best corner: free of
+        // both beats anything; otherwise no clash, then fewer points, at the
+        // largest size.
+        let mut best: Option<((bool, usize), Corner, f64)> = None;
+        for size in [INSET_SIZE, 0.40, 0.34] {
+            for c in corners
+                .into_iter()
+                .filter(|&c| self.panel.legend != Some(c))
+            {
+                let f = size + 0.03;
+                let key = (clashes(c, size), covered(&pts, &xr, &yr, c, f, f));
+                let better = match best {
+                    None => true,
+                    Some((k, _, _)) => {
+                        let free = key == (false, 0);
+                        (free && k != (false, 0)) || (size == INSET_SIZE && key < k)
+                    }
+                };
+                if better {
+                    best = Some((key, c, size));
+                }
+            }
+            if matches!(best, Some(((false, 0), _, _))) {
+                break;
+            }
+        }
+        if let Some((_, c, size)) = best {
+            self.panel.inset_corner = c;
+            self.panel.inset_size = size;
+        }
+    }
+
+    /// Moves the legend to the corner where it covers the fewest points
+    /// (the requested corner wins ties; the inset's corner is avoided).
+    /// `plot_px` is the approximate plotting-area size, `font` the legend
+    /// font size in pixels.
+    fn place_legend(&mut self, plot_px: (f64, f64), font: f64) -> Option<(f64, f64)> {
+        let pref = self.panel.legend?;
+        let labels: Vec<&str> = self
+            .series
+            .iter()
+            .map(|(_, s)| s.label.as_str())
+            .filter(|l| !l.is_empty())
+            .collect();
+        if labels.is_empty() {
+            return None;
+        }
+        let chars = labels.iter().map(|l| l.chars().count()).max().unwrap_or(0) as f64;
+        let fw = ((chars * 0.6 * font + 3.5 * font) / plot_px.0).min(0.95);
+        let fh = ((labels.len() as f64 * 1.25 * font + 1.5 * font) / plot_px.1).min(0.95);
+        let (pts, xr, yr) = self.frame()?;
         let inset_corner = self
             .inset
             .as_ref()
@@ -1199,22 +1293,7 @@ impl PanelB {
             if Some(corner) == inset_corner {
                 continue;
             }
-            let (left, top) = match corner {
-                Corner::UpperLeft => (true, true),
-                Corner::UpperRight => (false, true),
-                Corner::LowerLeft => (true, false),
-                Corner::LowerRight => (false, false),
-            };
-            let count = pts
-                .iter()
-                .filter(|p| {
-                    let u = (p.0 - xr.0) / (xr.1 - xr.0);
-                    let v = (p.1 - yr.0) / (yr.1 - yr.0);
-                    let inx = if left { u <= fw } else { u >= 1.0 - fw };
-                    let iny = if top { v >= 1.0 - fh } else { v <= fh };
-                    inx && iny
-                })
-                .count();
+            let count = covered(&pts, &xr, &yr, corner, fw, fh);
             if !matches!(best, Some((c, _)) if c <= count) {
                 best = Some((count, corner));
             }
@@ -1251,6 +1330,7 @@ impl PanelB {
                 self.panel.y_range = Some((untr(r.0, true), untr(r.1, true)));
             }
         }
+        Some((fw, fh))
     }
 
     /// Finishes the panel, appending its drawn data to `csv`. `cell_px` is
@@ -1259,7 +1339,8 @@ impl PanelB {
         self.fit_ranges_to_data();
         self.snap_log_ranges();
         let s = (cell_px.0 / 600.0).min(cell_px.1 / 450.0).clamp(0.55, 3.0);
-        self.place_legend((cell_px.0 * 0.8, cell_px.1 * 0.7), 16.0 * s);
+        let legend = self.place_legend((cell_px.0 * 0.8, cell_px.1 * 0.7), 16.0 * s);
+        self.place_inset(legend);
         let mut p = self.panel;
         for (name, s) in &self.series {
             let errs = s.y_err.as_deref().unwrap_or(&[]);
@@ -2889,6 +2970,51 @@ mod tests {
         assert!(csv
             .lines()
             .any(|l| l.starts_with("eos_t,fit (a+b)") || l.starts_with("eos_t,\"fit (a+b)")));
+    }
+
+    #[test]
+    fn the_inset_goes_where_it_hides_no_data_and_not_the_legend() {
+        let dots = |pts: Vec<(f64, f64)>| {
+            let style = Style::Markers {
+                color: BLACK,
+                shape: Shape::Circle,
+            };
+            Series::new("data", style, pts)
+        };
+        // Points along the diagonal, none near its middle: the upper-left and
+        // lower-right corners are free, the other two are not.
+        let diagonal: Vec<(f64, f64)> = (0..20)
+            .filter(|k| !(7..13).contains(k))
+            .map(|k| (k as f64, k as f64))
+            .collect();
+        for (legend, asked) in [
+            (Corner::UpperRight, Corner::LowerLeft),
+            (Corner::UpperLeft, Corner::UpperLeft),
+            (Corner::LowerRight, Corner::UpperRight),
+        ] {
+            let mut p = PanelB::new("t", "t", "x", "y");
+            p.push("d", true, dots(diagonal.clone()));
+            let mut ins = PanelB::new("i", "", "a", "b");
+            ins.push("i", false, dots(vec![(1.0, 1.0), (2.0, 3.0)]));
+            p.inset = Some(Box::new(ins));
+            p.panel.inset_corner = asked;
+            p.panel.legend = Some(legend);
+            let size = p.place_legend((600.0, 450.0), 16.0);
+            p.place_inset(size);
+            let (pts, xr, yr) = p.frame().unwrap();
+            let (l, c) = (p.panel.legend.unwrap(), p.panel.inset_corner);
+            assert!(
+                matches!(l, Corner::UpperLeft | Corner::LowerRight),
+                "legend at {l:?}"
+            );
+            assert_ne!(c, l, "the inset over the legend");
+            let f = p.panel.inset_size + 0.03;
+            assert_eq!(
+                covered(&pts, &xr, &yr, c, f, f),
+                0,
+                "the inset at {c:?} hides data"
+            );
+        }
     }
 
     #[test]

@@ -76,6 +76,9 @@ pub const PALETTE: [Color; 8] = [
     Color(240, 228, 66),
 ];
 
+/// The default size of an inset, as a fraction of each side of the plotting area.
+pub const INSET_SIZE: f64 = 0.47;
+
 /// A corner of a panel's plotting area (used for legends and insets).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
 pub enum Corner {
@@ -258,6 +261,8 @@ pub struct Panel {
     pub inset: Option<Box<Panel>>,
     /// Where the inset goes.
     pub inset_corner: Corner,
+    /// The inset's width and height, as fractions of the plotting area's.
+    pub inset_size: f64,
     /// Legend corner; None: no legend.
     pub legend: Option<Corner>,
 }
@@ -282,6 +287,7 @@ impl Panel {
             content,
             inset: None,
             inset_corner: Corner::UpperLeft,
+            inset_size: INSET_SIZE,
             legend: None,
         }
     }
@@ -1407,8 +1413,8 @@ where
     if let Some(inset) = &p.inset {
         let pa = chart.plotting_area().strip_coord_spec();
         let (w, h) = pa.dim_in_pixel();
-        let iw = (w as f64 * 0.47).round() as u32;
-        let ih = (h as f64 * 0.47).round() as u32;
+        let iw = (w as f64 * p.inset_size).round() as u32;
+        let ih = (h as f64 * p.inset_size).round() as u32;
         let gap = (m.pad * 0.6).round() as u32;
         let (x0, y0) = match p.inset_corner {
             Corner::UpperLeft => (gap, gap),
