@@ -161,7 +161,9 @@ fault_mid_run() {
     # A fault after the job finished would test nothing.
     if [ -e "$J/DONE" ]; then echo "the job finished before the fault could be applied" >&2; exit 1; fi
     mkdir -p before && cp "$J"/checkpoints/ckpt-*.bin before/
-    sed -n 's/^checkpoint .* at step \([0-9]*\).*/\1/p' "$J/log.txt" | tail -n 1 > before/step
+    # The newest checkpoint file, not the log's last line: the job may have
+    # stopped between writing a checkpoint and logging it.
+    ls before | sed -n 's/^ckpt-0*\([0-9][0-9]*\)\.bin$/\1/p' | sort -n | tail -n 1 > before/step
     eval "$1"
     # The fault may have killed it already.
     kill -CONT $pid 2>/dev/null || true
