@@ -74,10 +74,11 @@ impl Lag {
         owe(&mut block[f..mid], dx, count + self.extra, threads);
         owe(&mut block[mid..], dx, count, threads);
         self.count = 0;
-        (self.front, self.extra) = if f == 0 {
+        let extra = self.extra + count;
+        (self.front, self.extra) = if f == 0 || extra == 0 {
             (0, 0)
         } else {
-            (f, self.extra + count)
+            (f, extra)
         };
     }
 
@@ -206,5 +207,11 @@ mod tests {
         assert_eq!(lag.current_from(), Some(0));
         assert_eq!(block, moved(&start, dx, &moves));
         assert!(lag.takes(V2::new(0.1, 0.0)), "nothing owed: any move");
+        // With nothing owed, a partial catch-up leaves no rear behind, and a
+        // block that then shrinks owes nothing.
+        lag.catch_up_from(&mut block, 30, 1);
+        assert_eq!(lag.current_from(), Some(0));
+        lag.catch_up(&mut block[..10], 1);
+        assert_eq!(block, moved(&start, dx, &moves));
     }
 }
