@@ -27,7 +27,7 @@
 #[path = "../tests/common/mod.rs"]
 mod common;
 
-use common::median;
+use common::spread;
 use granjet::engine::job::{run_job, RunOptions};
 use granjet::engine::run::{process_cpu, thread_cpu, Outcome, Report};
 use granjet::scene::build::Scene;
@@ -42,12 +42,6 @@ fn measure<T>(f: impl FnOnce() -> T) -> (f64, f64, f64, T) {
     let out = f();
     let wall = t0.elapsed().as_secs_f64();
     (wall, process_cpu() - c0, thread_cpu() - m0, out)
-}
-
-fn spread(v: &[f64]) -> (f64, f64, f64) {
-    let min = v.iter().copied().fold(f64::INFINITY, f64::min);
-    let max = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    (min, median(v), max)
 }
 
 fn main() {

@@ -33,7 +33,7 @@
 #[path = "../tests/common/mod.rs"]
 mod common;
 
-use common::median;
+use common::{median, spread};
 use granjet::dem::system::System;
 use granjet::scene::build::Scene;
 use granjet::scene::job::JobSpec;
@@ -202,7 +202,6 @@ fn scene(r_jet: f64) -> System {
     sys
 }
 
-/// Run `n` steps one at a time; returns (seconds, active grain-steps, cruising grain-steps).
 /// Steps per `run_on` call. A job runs in stretches between its samples
 /// (250 steps at the job defaults: a sample every 0.5 d/u0 at Δt = 0.002);
 /// this bench takes a tenth of that, so that the grain counts, taken at the
@@ -277,18 +276,12 @@ fn case(r_jet: f64, threads: usize, steps: u64) {
 }
 
 /// Median of `v`, and min–max, as text with `digits` decimals.
-fn spread(v: &[f64], digits: usize) -> String {
-    let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    let median = median(&s);
-    if s.len() == 1 {
+fn spread_text(v: &[f64], digits: usize) -> String {
+    let (min, median, max) = spread(v);
+    if v.len() == 1 {
         format!("{median:.digits$}")
     } else {
-        format!(
-            "{median:.digits$} ({:.digits$}–{:.digits$})",
-            s[0],
-            s[s.len() - 1]
-        )
+        format!("{median:.digits$} ({min:.digits$}–{max:.digits$})")
     }
 }
 
@@ -336,10 +329,10 @@ fn report(rounds: &[Vec<Row>], steps: u64) {
             r.r_jet,
             r.threads,
             r.grains,
-            spread(&field(i, |r| r.free_ns), 2),
-            spread(&field(i, |r| r.dense_ns), 1),
-            spread(&ratio, 2),
-            spread(&field(i, |r| r.after_s), 2),
+            spread_text(&field(i, |r| r.free_ns), 2),
+            spread_text(&field(i, |r| r.dense_ns), 1),
+            spread_text(&ratio, 2),
+            spread_text(&field(i, |r| r.after_s), 2),
             100.0 * r.active_share,
             median(&field(i, |r| r.bytes_per_grain)),
             r.digest
@@ -360,9 +353,9 @@ fn report(rounds: &[Vec<Row>], steps: u64) {
              a speed-up of **{}×** (each round's ratio); the states are {}.",
             b[0].r_jet,
             b[0].grains,
-            spread(&field(two, |r| r.after_s), 2),
-            spread(&field(one, |r| r.after_s), 2),
-            spread(&speedup, 2),
+            spread_text(&field(two, |r| r.after_s), 2),
+            spread_text(&field(one, |r| r.after_s), 2),
+            spread_text(&speedup, 2),
             if a[0].digest == b[0].digest {
                 "bit-identical"
             } else {

@@ -964,18 +964,23 @@ struct PanelB {
     inset: Option<Box<PanelB>>,
 }
 
+/// (on the left, at the top) of a corner.
+fn sides(corner: Corner) -> (bool, bool) {
+    match corner {
+        Corner::UpperLeft => (true, true),
+        Corner::UpperRight => (false, true),
+        Corner::LowerLeft => (true, false),
+        Corner::LowerRight => (false, false),
+    }
+}
+
 /// A panel's drawn points in axis units and its x and y spans ([`PanelB::frame`]).
 type Frame = (Vec<(f64, f64)>, Span, Span);
 
 /// How many of `pts` (axis units) fall in the `fw` × `fh` fraction of the
 /// plotting area at `corner`.
 fn covered(pts: &[(f64, f64)], xr: &Span, yr: &Span, corner: Corner, fw: f64, fh: f64) -> usize {
-    let (left, top) = match corner {
-        Corner::UpperLeft => (true, true),
-        Corner::UpperRight => (false, true),
-        Corner::LowerLeft => (true, false),
-        Corner::LowerRight => (false, false),
-    };
+    let (left, top) = sides(corner);
     pts.iter()
         .filter(|p| {
             let u = (p.0 - xr.0) / (xr.1 - xr.0);
@@ -1202,17 +1207,11 @@ impl PanelB {
         let Some((pts, xr, yr)) = self.frame() else {
             return;
         };
-        let side = |c: Corner| {
-            (
-                matches!(c, Corner::UpperLeft | Corner::LowerLeft),
-                matches!(c, Corner::UpperLeft | Corner::UpperRight),
-            )
-        };
-        // The inset at `c`, `size` a side (and a small gap), overlaps the legend.
-        let clashes = |c: Corner, size: f64| match (self.panel.legend, legend) {
+        // The inset at `c`, taking `f` of each side (its size and a small
+        // gap), overlaps the legend.
+        let clashes = |c: Corner, f: f64| match (self.panel.legend, legend) {
             (Some(l), Some((fw, fh))) => {
-                let ((cl, ct), (ll, lt)) = (side(c), side(l));
-                let f = size + 0.03;
+                let ((cl, ct), (ll, lt)) = (sides(c), sides(l));
                 (ct == lt && f + fw > 1.0) || (cl == ll && f + fh > 1.0)
             }
             _ => false,
@@ -1235,7 +1234,7 @@ impl PanelB {
                 .filter(|&c| self.panel.legend != Some(c))
             {
                 let f = size + 0.03;
-                let key = (clashes(c, size), covered(&pts, &xr, &yr, c, f, f));
+                let key = (clashes(c, f), covered(&pts, &xr, &yr, c, f, f));
                 let better = match best {
                     None => true,
                     Some((k, _, _)) => {
