@@ -242,7 +242,7 @@ fn contact_sums<T: Tangential>(
         ratio: worst_ratio,
         pair: None,
     };
-    sweep::sums::<T, _>(law, pairs, r, &k, xi, t, &mut out, &mut worst);
+    sweep::sums::<T, _>(law, pairs, r, &k, xi, t.entries(), &mut out, &mut worst);
     ContactSums {
         contacts: t.len as u64,
         worst_ratio: worst.ratio,

@@ -8,11 +8,12 @@
 //!   loop's sweep (`system/sweep.rs`: the touch test, the law four pairs
 //!   at a time), and adds each touching pair's force and torque into its
 //!   two grains, in pair order (each pair owns its tangential history `ξ`,
-//!   so advancing it in parallel is race-free). A grain belongs to the
-//!   chunk of its first pair (an index rebuilt with the pair list); only
-//!   that chunk adds into it directly. A later chunk's terms for the
-//!   grain, few because the pairs are ordered by cell, are kept in a list
-//!   that is added in chunk order after the pass;
+//!   so advancing it in parallel is race-free). A chunk adds directly
+//!   into the grains above every grain that an earlier chunk names (a
+//!   bound per chunk, found with the pair list): no earlier pair names
+//!   them, and no later chunk adds into them directly. Its terms for the
+//!   other grains, few because the pairs are ordered by cell, are kept in
+//!   a list that is added in chunk order after the pass;
 //! - pass B goes over the grains, chunk by chunk: each grain adds, in the
 //!   serial order, its plane contact, its tether and bond forces (evaluated
 //!   serially beforehand into a small buffer) and scales by `1/m` and
@@ -46,58 +47,71 @@ struct Deferred {
     tq: Real,
 }
 
-/// The sink of one pair chunk's sweep: a grain it owns takes its terms
-/// directly, any other grain's terms wait in `deferred`.
-struct Owned<'a> {
+/// The sink of one pair chunk's sweep: a grain from `own_from` on takes
+/// its terms directly, any other grain's terms wait in `deferred`. With
+/// `ALL`, every grain is known to be from `own_from` on (the pairs after
+/// the chunk's last one that names a lower grain), and nothing is tested. The deferred
+/// terms are written into reserved room by a pointer, so that the sweep's
+/// loop makes no call (a call would spill its vector registers every pair).
+struct Owned<const ALL: bool> {
     acc: Shared<V2>,
     alpha: Shared<Real>,
     /// Lengths of `acc` and `alpha`.
     lens: (usize, usize),
-    owner: &'a [u32],
-    owner_base: usize,
-    chunk: u32,
-    deferred: &'a mut Vec<Deferred>,
+    /// The least grain that no earlier chunk names.
+    own_from: usize,
+    /// Room for two terms per touching pair of the chunk (at least as many
+    /// as it can defer), and how many are written.
+    deferred: *mut Deferred,
+    deferred_len: usize,
 }
 
-impl Owned<'_> {
-    /// Whether this chunk owns grain `k` (named by a pair, so at least
-    /// `owner_base` and below `n`).
+impl<const ALL: bool> Owned<ALL> {
+    /// Add `f` (negated for a pair's second grain, `side` 1) and take `t`
+    /// from the torque of grain `k`, or defer both when another chunk owns it.
+    ///
+    /// # Safety
+    /// `k` is below the held lengths, and this is one of the two calls for
+    /// a touching pair of the chunk (so the reserved room holds the term).
     #[inline(always)]
-    fn owns(&self, k: usize) -> bool {
-        self.owner[k - self.owner_base] == self.chunk
+    unsafe fn one(&mut self, k: usize, side: u32, f: V2, t: Option<Real>) {
+        // SAFETY: as the caller promises; this chunk owns grain `k` when
+        // it writes it.
+        unsafe {
+            if ALL || k >= self.own_from {
+                let a = self.acc.at(k);
+                if side == 0 {
+                    *a += f;
+                } else {
+                    *a -= f;
+                }
+                if let Some(t) = t {
+                    *self.alpha.at(k) -= t;
+                }
+            } else {
+                self.deferred.add(self.deferred_len).write(Deferred {
+                    ent: (k as u32) << 1 | side,
+                    force: f,
+                    tq: t.unwrap_or_default(),
+                });
+                self.deferred_len += 1;
+            }
+        }
     }
 }
 
-impl sweep::Sink for Owned<'_> {
+impl<const ALL: bool> sweep::Sink for Owned<ALL> {
     fn holds(&self, n: usize, spin: bool) -> bool {
         self.lens.0 >= n && (!spin || self.lens.1 >= n)
     }
 
     #[inline(always)]
     unsafe fn add(&mut self, i: usize, j: usize, f: V2, tq: Option<(Real, Real)>) {
-        let (ti, tj) = tq.unwrap_or_default();
-        for (side, k, t) in [(0, i, ti), (1, j, tj)] {
-            if self.owns(k) {
-                // SAFETY: `k` is below the held lengths (the caller), and
-                // this chunk owns grain `k`.
-                unsafe {
-                    let a = self.acc.at(k);
-                    if side == 0 {
-                        *a += f;
-                    } else {
-                        *a -= f;
-                    }
-                    if tq.is_some() {
-                        *self.alpha.at(k) -= t;
-                    }
-                }
-            } else {
-                self.deferred.push(Deferred {
-                    ent: (k as u32) << 1 | side,
-                    force: f,
-                    tq: t,
-                });
-            }
+        // SAFETY: `i` and `j` are below the held lengths (the caller) and
+        // are a listed pair's grains.
+        unsafe {
+            self.one(i, 0, f, tq.map(|t| t.0));
+            self.one(j, 1, f, tq.map(|t| t.1));
         }
     }
 }
@@ -105,23 +119,23 @@ impl sweep::Sink for Owned<'_> {
 /// Buffers and indices of the multi-threaded step (derived, never state).
 #[derive(Clone, Debug, Default)]
 pub(super) struct Scratch {
-    /// Per grain from `owner_base` on, the pair chunk of its first pair
-    /// (`u32::MAX`: none).
-    owner: Vec<u32>,
-    /// The least grain index a pair names.
-    owner_base: usize,
-    /// `nlist.builds`, chunk length and grain count the owners were found for.
-    owner_for: Option<(u64, usize, usize)>,
+    /// Per pair chunk, the least grain that no earlier chunk names (one
+    /// above the largest they name), and one past the chunk's last pair
+    /// (counted in the chunk) that names a grain below that.
+    own_from: Vec<(usize, usize)>,
+    /// `nlist.builds`, chunk length and grain count `own_from` was found for.
+    own_for: Option<(u64, usize, usize)>,
     /// Per pair chunk, its terms for grains of earlier chunks.
     deferred: Vec<Vec<Deferred>>,
     /// Per pair chunk, its touching pairs.
     touching: Vec<sweep::Touching>,
-    /// Per active grain (from `spring_base` on), its tethers then its bonds
-    /// in order, as `s << 1 | sign` with `s` an index into `spring_f`
-    /// (tethers first, then bonds).
+    /// Per active grain (from `spring_base` on), where its entries start in
+    /// `spring_ent`: its tethers then its bonds in order, each as the grain
+    /// and `s << 1 | sign` with `s` an index into `spring_f` (tethers
+    /// first, then bonds).
     spring_start: Vec<u32>,
     spring_base: usize,
-    spring_ent: Vec<u32>,
+    spring_ent: Vec<(u32, u32)>,
     spring_f: Vec<V2>,
     cursor: Vec<u32>,
     /// The spring index is valid for the current resolved indices.
@@ -133,7 +147,7 @@ pub(super) struct Scratch {
 #[derive(Clone, Copy)]
 struct Shared<T>(*mut T);
 // SAFETY: used only in pass A, where every element is written by the one
-// chunk that owns it (`Scratch::owner`) and read by no other.
+// chunk that adds into it directly (`Scratch::own_from`) and read by no other.
 unsafe impl<T: Send> Send for Shared<T> {}
 unsafe impl<T: Send> Sync for Shared<T> {}
 
@@ -248,6 +262,135 @@ fn grain_chunks(g: &mut Grains, from: usize, len: usize) -> Vec<GrainChunk<'_>> 
         .collect()
 }
 
+/// What pass B reads besides a chunk's own grains.
+struct PassB<'a> {
+    law: &'a LawCoefficients,
+    plane: Option<crate::dem::contact::Plane>,
+    radius: &'a [Real],
+    inv_mass: &'a [Real],
+    inv_inertia: &'a [Real],
+    spring_start: &'a [u32],
+    spring_base: usize,
+    spring_ent: &'a [(u32, u32)],
+    spring_f: &'a [V2],
+    after: After,
+    h: Real,
+    exit_box: Option<ExitBox>,
+    initial: Real,
+}
+
+impl PassB<'_> {
+    /// Pass B on one chunk of grains: each grain's remaining terms in the
+    /// serial order (plane, then tethers and bonds), `1/m` and `1/I`, and
+    /// what follows the evaluation. Every stage is a loop of its own over
+    /// the chunk; a grain's arithmetic is the same as one loop's.
+    #[inline(never)]
+    fn chunk<T: Tangential>(&self, c: GrainChunk<'_>) -> Partial {
+        let mut part = Partial::default();
+        let (k0, n) = (c.k0, c.acc.len());
+        let radius = &self.radius[k0..k0 + n];
+        let inv_mass = &self.inv_mass[k0..k0 + n];
+        if let Some(plane) = self.plane {
+            let mut worst_ratio = self.initial;
+            for q in 0..n {
+                if inv_mass[q] == 0.0 {
+                    continue;
+                }
+                let side = Side {
+                    pos: c.pos[q],
+                    vel: c.vel[q],
+                    omega: c.omega[q],
+                    radius: radius[q],
+                };
+                let xi = &mut c.plane_xi[q];
+                match plane.contact::<T>(self.law, &side, xi) {
+                    Some(f) => {
+                        c.acc[q] += f.force;
+                        if T::ON {
+                            c.alpha[q] -= radius[q] * f.ft;
+                        }
+                        part.contacts += 1;
+                        let ratio = f.delta / (2.0 * radius[q]);
+                        if ratio > worst_ratio {
+                            worst_ratio = ratio;
+                            part.worst = Some((ratio, [(k0 + q) as u32, u32::MAX]));
+                        }
+                    }
+                    None => *xi = 0.0,
+                }
+            }
+        }
+        // The springs of this chunk's grains, grain by grain in order.
+        let ks = k0 - self.spring_base;
+        let e = self.spring_start[ks] as usize..self.spring_start[ks + n] as usize;
+        for &(k, e) in &self.spring_ent[e] {
+            let f = self.spring_f[(e >> 1) as usize];
+            let a = &mut c.acc[k as usize - k0];
+            if e & 1 == 0 {
+                *a += f;
+            } else {
+                *a -= f;
+            }
+        }
+        for (a, &w) in c.acc.iter_mut().zip(inv_mass) {
+            *a = w * *a;
+        }
+        if T::ON {
+            for (t, &w) in c.alpha.iter_mut().zip(&self.inv_inertia[k0..k0 + n]) {
+                *t *= w;
+            }
+        }
+        let h = self.h;
+        match self.after {
+            After::Nothing => {}
+            After::Kick => {
+                for (v, &a) in c.vel.iter_mut().zip(&*c.acc) {
+                    *v += h * a;
+                }
+                if T::ON {
+                    for (w, &t) in c.omega.iter_mut().zip(&*c.alpha) {
+                        *w += h * t;
+                    }
+                }
+            }
+            After::Ab2 { fresh } => {
+                if fresh {
+                    c.prev_vel.copy_from_slice(c.vel);
+                    c.prev_acc.copy_from_slice(c.acc);
+                    if T::ON {
+                        c.prev_omega.copy_from_slice(c.omega);
+                        c.prev_alpha.copy_from_slice(c.alpha);
+                    }
+                }
+                // The serial step's update, on this chunk's grains.
+                let r = if T::ON { 0..n } else { 0..0 };
+                let lane = super::Ab2Run {
+                    pos: c.pos,
+                    vel: c.vel,
+                    acc: c.acc,
+                    pv: c.prev_vel,
+                    pa: c.prev_acc,
+                    angle: &mut c.angle[r.clone()],
+                    omega: &mut c.omega[r.clone()],
+                    alpha: &c.alpha[r.clone()],
+                    pw: &mut c.prev_omega[r.clone()],
+                    pal: &mut c.prev_alpha[r],
+                }
+                .update::<T>(h);
+                let bx = self.exit_box;
+                let m = lane.moved(&bx.unwrap_or(ExitBox::EVERYWHERE));
+                part.max_dx2 = m.max_dx2;
+                part.bad = m.bad;
+                if let (true, Some(b)) = (m.outside, &bx) {
+                    let out = c.pos.iter().enumerate().filter(|(_, p)| !b.contains(**p));
+                    part.exits.extend(out.map(|(q, _)| (k0 + q) as u32));
+                }
+            }
+        }
+        part
+    }
+}
+
 impl System {
     /// The steps of [`System::run_with`] on the current rayon pool.
     pub(super) fn run_par<T: Tangential, const VERLET: bool>(&mut self, n: u64, threads: usize) {
@@ -275,35 +418,24 @@ impl System {
         self.work.threads = 0;
     }
 
-    /// Make the grains' owners (for pair chunks of `pair_len`) and the
+    /// Make the chunks' `own_from` (for pair chunks of `pair_len`) and the
     /// spring index current.
     fn index_par(&mut self, pair_len: usize) {
         let k0 = self.first_active();
         let s = &mut self.work.par;
         let n = self.grains.len();
         let key = (self.nlist.builds, pair_len, n);
-        if s.owner_for != Some(key) {
-            // Pairs name active grains (and, in tests of the cruising
-            // shortcut, cruising ones): the index starts at the least named.
-            let pairs = &self.nlist.pairs;
-            s.owner_base = pairs
-                .iter()
-                .map(|p| p[0].min(p[1]) as usize)
-                .min()
-                .unwrap_or(n);
-            s.owner.clear();
-            s.owner.resize(n - s.owner_base, u32::MAX);
-            for (c, chunk) in pairs.chunks(pair_len).enumerate() {
-                for pr in chunk {
-                    for &k in pr {
-                        let o = &mut s.owner[k as usize - s.owner_base];
-                        if *o == u32::MAX {
-                            *o = c as u32;
-                        }
-                    }
-                }
+        if s.own_for != Some(key) {
+            s.own_from.clear();
+            let mut from = 0;
+            for chunk in self.nlist.pairs.chunks(pair_len) {
+                let low = |p: &[u32; 2]| (p[0].min(p[1]) as usize) < from;
+                let split = chunk.iter().rposition(low).map_or(0, |q| q + 1);
+                s.own_from.push((from, split));
+                let top = chunk.iter().map(|p| p[0].max(p[1]) as usize + 1).max();
+                from = from.max(top.unwrap_or(0));
             }
-            s.owner_for = Some(key);
+            s.own_for = Some(key);
         }
         if !s.springs_valid || s.spring_base != k0 || s.spring_start.len() != n - k0 + 1 {
             // Only the active grains `k0..n` read the index.
@@ -337,10 +469,10 @@ impl System {
             s.cursor.clear();
             s.cursor.extend_from_slice(&s.spring_start[..len]);
             s.spring_ent.clear();
-            s.spring_ent.resize(s.spring_start[len] as usize, 0);
+            s.spring_ent.resize(s.spring_start[len] as usize, (0, 0));
             for (i, k, sign) in ent {
                 let c = &mut s.cursor[k as usize - k0];
-                s.spring_ent[*c as usize] = (i as u32) << 1 | sign;
+                s.spring_ent[*c as usize] = (k, (i as u32) << 1 | sign);
                 *c += 1;
             }
             s.springs_valid = true;
@@ -402,7 +534,7 @@ impl System {
                 rad: &g.radius,
                 omega: &g.omega,
             };
-            let (owner, owner_base) = (&s.owner, s.owner_base);
+            let own_from = &s.own_from;
             let pairs = &self.nlist.pairs;
             let mut xis = self.nlist.xi.chunks_mut(pair_len);
             let jobs: Vec<_> = pairs
@@ -416,20 +548,38 @@ impl System {
                     deferred.clear();
                     let r = reach.span(c * pair_len);
                     sweep::find::<T>(prs, r, &k, xis, touching);
-                    let mut out = Owned {
+                    // The touching pairs up to the chunk's last that names a
+                    // grain below `own_from` may defer terms (two at most
+                    // each); those after it add every term directly.
+                    let (own_from, split) = own_from[c];
+                    let t = touching.entries();
+                    let (low, high) = t.split_at(t.partition_point(|&p| (p as usize) < split));
+                    deferred.reserve(2 * low.len());
+                    let mut out = Owned::<false> {
                         acc,
                         alpha,
                         lens,
-                        owner,
-                        owner_base,
-                        chunk: c as u32,
-                        deferred,
+                        own_from,
+                        deferred: deferred.as_mut_ptr(),
+                        deferred_len: 0,
                     };
                     let mut worst = sweep::Worst {
                         ratio: initial,
                         pair: None,
                     };
-                    sweep::sums::<T, _>(&law, prs, r, &k, xis, touching, &mut out, &mut worst);
+                    sweep::sums::<T, _>(&law, prs, r, &k, xis, low, &mut out, &mut worst);
+                    // SAFETY: the sink wrote this many terms into the room
+                    // reserved (empty before), one per pair side at most.
+                    unsafe { deferred.set_len(out.deferred_len) };
+                    let mut out = Owned::<true> {
+                        acc,
+                        alpha,
+                        lens,
+                        own_from,
+                        deferred: deferred.as_mut_ptr(),
+                        deferred_len: 0,
+                    };
+                    sweep::sums::<T, _>(&law, prs, r, &k, xis, high, &mut out, &mut worst);
                     Partial {
                         contacts: touching.len as u64,
                         worst: worst.pair.map(|p| (worst.ratio, p)),
@@ -464,103 +614,24 @@ impl System {
         let radius = std::mem::take(&mut g.radius);
         let inv_mass = std::mem::take(&mut g.inv_mass);
         let inv_inertia = std::mem::take(&mut g.inv_inertia);
+        let ctx = PassB {
+            law: &law,
+            plane,
+            radius: &radius,
+            inv_mass: &inv_mass,
+            inv_inertia: &inv_inertia,
+            spring_start: &s.spring_start,
+            spring_base: s.spring_base,
+            spring_ent: &s.spring_ent,
+            spring_f: &s.spring_f,
+            after,
+            h,
+            exit_box: bx,
+            initial,
+        };
         let part_b: Vec<Partial> = grain_chunks(g, k0, len)
             .into_par_iter()
-            .map(|c| {
-                let mut part = Partial::default();
-                let mut worst_ratio = initial;
-                for q in 0..c.acc.len() {
-                    let k = c.k0 + q;
-                    let mut a = c.acc[q];
-                    let mut tq: Real = if T::ON { c.alpha[q] } else { 0.0 };
-                    if let Some(plane) = plane {
-                        if inv_mass[k] != 0.0 {
-                            let side = Side {
-                                pos: c.pos[q],
-                                vel: c.vel[q],
-                                omega: c.omega[q],
-                                radius: radius[k],
-                            };
-                            let xi = &mut c.plane_xi[q];
-                            match plane.contact::<T>(&law, &side, xi) {
-                                Some(f) => {
-                                    a += f.force;
-                                    if T::ON {
-                                        tq -= radius[k] * f.ft;
-                                    }
-                                    part.contacts += 1;
-                                    let ratio = f.delta / (2.0 * radius[k]);
-                                    if ratio > worst_ratio {
-                                        worst_ratio = ratio;
-                                        part.worst = Some((ratio, [k as u32, u32::MAX]));
-                                    }
-                                }
-                                None => *xi = 0.0,
-                            }
-                        }
-                    }
-                    let ks = k - s.spring_base;
-                    let (e0, e1) = (s.spring_start[ks] as usize, s.spring_start[ks + 1] as usize);
-                    for &e in &s.spring_ent[e0..e1] {
-                        let f = s.spring_f[(e >> 1) as usize];
-                        if e & 1 == 0 {
-                            a += f;
-                        } else {
-                            a -= f;
-                        }
-                    }
-                    let a = inv_mass[k] * a;
-                    c.acc[q] = a;
-                    if T::ON {
-                        tq *= inv_inertia[k];
-                        c.alpha[q] = tq;
-                    }
-                    match after {
-                        After::Nothing => {}
-                        After::Kick => {
-                            c.vel[q] += h * a;
-                            if T::ON {
-                                c.omega[q] += h * tq;
-                            }
-                        }
-                        After::Ab2 { fresh } => {
-                            if fresh {
-                                c.prev_vel[q] = c.vel[q];
-                                c.prev_acc[q] = a;
-                                if T::ON {
-                                    c.prev_omega[q] = c.omega[q];
-                                    c.prev_alpha[q] = tq;
-                                }
-                            }
-                        }
-                    }
-                }
-                if let After::Ab2 { .. } = after {
-                    // The serial step's update, on this chunk's grains.
-                    let r = if T::ON { 0..c.acc.len() } else { 0..0 };
-                    let lane = super::Ab2Run {
-                        pos: c.pos,
-                        vel: c.vel,
-                        acc: c.acc,
-                        pv: c.prev_vel,
-                        pa: c.prev_acc,
-                        angle: &mut c.angle[r.clone()],
-                        omega: &mut c.omega[r.clone()],
-                        alpha: &c.alpha[r.clone()],
-                        pw: &mut c.prev_omega[r.clone()],
-                        pal: &mut c.prev_alpha[r],
-                    }
-                    .update::<T>(h);
-                    let m = lane.moved(&bx.unwrap_or(ExitBox::EVERYWHERE));
-                    part.max_dx2 = m.max_dx2;
-                    part.bad = m.bad;
-                    if let (true, Some(b)) = (m.outside, &bx) {
-                        let out = c.pos.iter().enumerate().filter(|(_, p)| !b.contains(**p));
-                        part.exits.extend(out.map(|(q, _)| (c.k0 + q) as u32));
-                    }
-                }
-                part
-            })
+            .map(|c| ctx.chunk::<T>(c))
             .collect();
         g.radius = radius;
         g.inv_mass = inv_mass;

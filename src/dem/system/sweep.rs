@@ -92,6 +92,13 @@ pub(super) struct Touching {
     pair: Vec<u32>,
 }
 
+impl Touching {
+    /// The numbers of the touching pairs, in order.
+    pub fn entries(&self) -> &[u32] {
+        &self.pair[..self.len]
+    }
+}
+
 /// The largest overlap ratio `δ / (2 min(Ri, Rj))` met so far, and its pair.
 #[derive(Clone, Copy, Debug)]
 pub(super) struct Worst {
@@ -188,9 +195,10 @@ pub(super) fn find<T: Tangential>(
     t.len = portable::find::<T>(pairs, r, done, len, k, xi, t);
 }
 
-/// Passes 2 and 3: the law for the pairs [`find`] put in `t`, advancing
-/// their histories, the forces and torques into `out`, pair by pair in
-/// list order, and the overlaps offered to `worst` in the same order.
+/// Passes 2 and 3: the law for the touching pairs `t` (entries that
+/// [`find`] wrote, in order: [`Touching::entries`] or a run of them),
+/// advancing their histories, the forces and torques into `out`, pair by
+/// pair in list order, and the overlaps offered to `worst` in the same order.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn sums<T: Tangential, S: Sink>(
     law: &LawCoefficients,
@@ -198,7 +206,7 @@ pub(super) fn sums<T: Tangential, S: Sink>(
     r: Span<'_>,
     k: &Kinematics<'_>,
     xi: &mut [Real],
-    t: &Touching,
+    t: &[u32],
     out: &mut S,
     worst: &mut Worst,
 ) {
@@ -262,11 +270,11 @@ mod portable {
         from: usize,
         k: &Kinematics<'_>,
         xi: &mut [Real],
-        t: &Touching,
+        t: &[u32],
         out: &mut S,
         worst: &mut Worst,
     ) {
-        for &p in &t.pair[from..t.len] {
+        for &p in &t[from..] {
             let p = p as usize;
             let [i, j] = pairs[p];
             let (iu, ju) = (i as usize, j as usize);
@@ -430,11 +438,11 @@ mod avx2 {
         r: Span<'_>,
         k: &Kinematics<'_>,
         xi: &mut [Real],
-        t: &Touching,
+        t: &[u32],
         out: &mut S,
         worst: &mut Worst,
     ) -> usize {
-        let fours = t.len / 4;
+        let fours = t.len() / 4;
         let one = _mm256_set1_pd(1.0);
         let sign = _mm256_set1_pd(-0.0);
         let filter = _mm256_set1_pd(Worst::FILTER);
@@ -448,7 +456,7 @@ mod avx2 {
         let mut ti = [0.0; 4];
         let mut tj = [0.0; 4];
         for q in 0..fours {
-            let b = t.pair.as_ptr().add(4 * q);
+            let b = t.as_ptr().add(4 * q);
             let pv = [0, 1, 2, 3].map(|l| *b.add(l) as usize);
             let (iv, jv) = grains(pairs, pv);
             // contact::pair: d, r, n = (1/r) d, g = vi − vj; then the law.
@@ -648,11 +656,21 @@ mod tests {
         };
         if wide {
             find::<T>(&s.pairs, r, k, &mut xi, &mut t);
-            sums::<T, _>(law, &s.pairs, r, k, &mut xi, &t, &mut out, &mut worst);
+            sums::<T, _>(
+                law,
+                &s.pairs,
+                r,
+                k,
+                &mut xi,
+                t.entries(),
+                &mut out,
+                &mut worst,
+            );
         } else {
             t.pair.resize(s.pairs.len() + 4, 0);
             t.len = portable::find::<T>(&s.pairs, r, 0, 0, k, &mut xi, &mut t);
-            portable::sums::<T, _>(law, &s.pairs, r, 0, k, &mut xi, &t, &mut out, &mut worst);
+            let t = t.entries();
+            portable::sums::<T, _>(law, &s.pairs, r, 0, k, &mut xi, t, &mut out, &mut worst);
         }
         let worst = (worst.ratio, worst.pair);
         Result {
