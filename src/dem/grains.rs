@@ -203,7 +203,7 @@ impl Grains {
     /// `order` may be shorter than the arrays, which drops the grains left out.
     /// `scratch` is reused between calls to avoid allocation.
     pub fn permute(&mut self, order: &[u32], scratch: &mut PermuteScratch) {
-        self.permute_from(0, order, scratch);
+        self.permute_from(0, order, scratch, 1);
     }
 
     /// Re-order the arrays from index `start` on: new index `start + k` takes
@@ -214,8 +214,16 @@ impl Grains {
     /// dropped, the rest closing up: no entry is overwritten before it is
     /// read), else gathered into a scratch array that then takes its place,
     /// with the entries before `start` copied along when they are fewer
-    /// than those after (otherwise the gathered ones are copied back).
-    pub fn permute_from(&mut self, start: usize, order: &[u32], scratch: &mut PermuteScratch) {
+    /// than those after (otherwise the gathered ones are copied back). With
+    /// `threads > 1`, two groups of arrays move at once (on the current
+    /// rayon pool).
+    pub fn permute_from(
+        &mut self,
+        start: usize,
+        order: &[u32],
+        scratch: &mut PermuteScratch,
+        threads: usize,
+    ) {
         #[derive(Clone, Copy)]
         enum How {
             InPlace,
@@ -255,33 +263,45 @@ impl Grains {
         } else {
             How::CopyBack
         };
+        // Two groups of about the same bytes per grain, each with scratch
+        // of its own: on two threads when asked.
         let s = scratch;
-        apply(&mut self.id, start, order, &mut s.u32s, how);
-        apply(&mut self.kind, start, order, &mut s.kinds, how);
-        apply(&mut self.species, start, order, &mut s.u8s, how);
-        for v in [
-            &mut self.radius,
-            &mut self.mass,
-            &mut self.inv_mass,
-            &mut self.inv_inertia,
-            &mut self.angle,
-            &mut self.omega,
-            &mut self.alpha,
-            &mut self.prev_omega,
-            &mut self.prev_alpha,
-            &mut self.plane_xi,
-        ] {
-            apply(v, start, order, &mut s.reals, how);
-        }
-        for v in [
-            &mut self.pos,
-            &mut self.vel,
-            &mut self.acc,
-            &mut self.prev_vel,
-            &mut self.prev_acc,
-            &mut self.body_force,
-        ] {
-            apply(v, start, order, &mut s.vecs, how);
+        let mut scalars = || {
+            apply(&mut self.id, start, order, &mut s.u32s, how);
+            apply(&mut self.kind, start, order, &mut s.kinds, how);
+            apply(&mut self.species, start, order, &mut s.u8s, how);
+            for v in [
+                &mut self.radius,
+                &mut self.mass,
+                &mut self.inv_mass,
+                &mut self.inv_inertia,
+                &mut self.angle,
+                &mut self.omega,
+                &mut self.alpha,
+                &mut self.prev_omega,
+                &mut self.prev_alpha,
+                &mut self.plane_xi,
+            ] {
+                apply(v, start, order, &mut s.reals, how);
+            }
+        };
+        let mut vectors = || {
+            for v in [
+                &mut self.pos,
+                &mut self.vel,
+                &mut self.acc,
+                &mut self.prev_vel,
+                &mut self.prev_acc,
+                &mut self.body_force,
+            ] {
+                apply(v, start, order, &mut s.vecs, how);
+            }
+        };
+        if threads > 1 {
+            rayon::join(scalars, vectors);
+        } else {
+            scalars();
+            vectors();
         }
     }
 }
@@ -332,7 +352,7 @@ mod tests {
         for (start, order) in cases {
             let old = ten();
             let mut g = old.clone();
-            g.permute_from(start, order, &mut PermuteScratch::default());
+            g.permute_from(start, order, &mut PermuteScratch::default(), 1);
             let names: Vec<usize> = (0..start)
                 .chain(order.iter().map(|&k| k as usize))
                 .collect();

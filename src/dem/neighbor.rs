@@ -692,7 +692,7 @@ impl NeighborList {
         s.tail.clear();
         s.tail.extend_from_slice(&s.keep[first_lost - prefix..]);
         s.tail.extend_from_slice(&s.order);
-        grains.permute_from(first_lost, &s.tail, permute);
+        grains.permute_from(first_lost, &s.tail, permute, threads);
         self.cruise.len = nb1 as u32;
 
         // 5. Pairs, row by row of cells; on several threads, balanced runs
@@ -828,7 +828,7 @@ impl NeighborList {
                 s.order.push(k as u32);
             }
         }
-        grains.permute_from(first as usize, &s.order, permute);
+        grains.permute_from(first as usize, &s.order, permute, 1);
         let new_index = |k: u32| {
             if k < first {
                 k
@@ -925,7 +925,7 @@ impl NeighborList {
         for (new, &old) in order.iter().enumerate() {
             new_index[old as usize] = new as u32;
         }
-        grains.permute_from(0, &order, permute);
+        grains.permute_from(0, &order, permute, 1);
         for p in &mut self.pairs {
             let (a, b) = (new_index[p[0] as usize], new_index[p[1] as usize]);
             *p = [a.min(b), a.max(b)];

@@ -235,7 +235,7 @@ fn contact_sums<T: Tangential>(
     reach: &mut sweep::Reach,
     t: &mut sweep::Touching,
 ) -> ContactSums {
-    reach.prepare(pairs, edits, k.rad);
+    reach.prepare(pairs, edits, k.rad, 1);
     let r = reach.span(0);
     sweep::find::<T>(pairs, r, &k, xi, t);
     let mut worst = sweep::Worst {

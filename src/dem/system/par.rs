@@ -391,6 +391,36 @@ impl PassB<'_> {
     }
 }
 
+/// The force of every tether on its grain, then of every bond on its first
+/// grain, into `out` (zero for one whose grain has left).
+fn spring_forces(
+    out: &mut Vec<V2>,
+    tethers: &[crate::dem::bonds::Tether],
+    tether_idx: &[u32],
+    bonds: &[crate::dem::bonds::Bond],
+    bond_idx: &[[u32; 2]],
+    pos: &[V2],
+    vel: &[V2],
+) {
+    out.clear();
+    for (t, &k) in tethers.iter().zip(tether_idx) {
+        out.push(if k != u32::MAX {
+            let k = k as usize;
+            tether_force(t, pos[k], vel[k])
+        } else {
+            V2::ZERO
+        });
+    }
+    for (b, &[ka, kb]) in bonds.iter().zip(bond_idx) {
+        out.push(if ka != u32::MAX && kb != u32::MAX {
+            let (ka, kb) = (ka as usize, kb as usize);
+            bond_force(b, pos[ka], pos[kb], vel[ka], vel[kb])
+        } else {
+            V2::ZERO
+        });
+    }
+}
+
 impl System {
     /// The steps of [`System::run_with`] on the current rayon pool.
     pub(super) fn run_par<T: Tangential, const VERLET: bool>(&mut self, n: u64, threads: usize) {
@@ -490,36 +520,13 @@ impl System {
         self.index_par(pair_len);
         let initial = self.monitor.window_overlap.ratio;
 
-        // Tether and bond forces from the state before any update (few: serial).
-        {
-            let s = &mut self.work.par;
-            let g = &self.grains;
-            s.spring_f.clear();
-            for (t, &k) in self.tethers.iter().zip(&self.work.tether_idx) {
-                s.spring_f.push(if k != u32::MAX {
-                    let k = k as usize;
-                    tether_force(t, g.pos[k], g.vel[k])
-                } else {
-                    V2::ZERO
-                });
-            }
-            for (b, &[ka, kb]) in self.bonds.iter().zip(&self.work.bond_idx) {
-                s.spring_f.push(if ka != u32::MAX && kb != u32::MAX {
-                    let (ka, kb) = (ka as usize, kb as usize);
-                    bond_force(b, g.pos[ka], g.pos[kb], g.vel[ka], g.vel[kb])
-                } else {
-                    V2::ZERO
-                });
-            }
-        }
-
         // Pass A: the pairs, into `acc` and `alpha` from the body forces.
         let k0 = self.first_active();
         let g = &mut self.grains;
         g.start_forces(k0, T::ON);
         self.work
             .reach
-            .prepare(&self.nlist.pairs, self.nlist.edits(), &g.radius);
+            .prepare(&self.nlist.pairs, self.nlist.edits(), &g.radius, threads);
         let reach = &self.work.reach;
         let s = &mut self.work.par;
         let chunks = np.div_ceil(pair_len);
@@ -543,50 +550,61 @@ impl System {
                 .enumerate()
                 .map(|(c, (prs, d))| (c, prs, xis.next().unwrap_or_default(), d))
                 .collect();
-            jobs.into_par_iter()
-                .map(|(c, prs, xis, (deferred, touching))| {
-                    deferred.clear();
-                    let r = reach.span(c * pair_len);
-                    sweep::find::<T>(prs, r, &k, xis, touching);
-                    // The touching pairs up to the chunk's last that names a
-                    // grain below `own_from` may defer terms (two at most
-                    // each); those after it add every term directly.
-                    let (own_from, split) = own_from[c];
-                    let t = touching.entries();
-                    let (low, high) = t.split_at(t.partition_point(|&p| (p as usize) < split));
-                    deferred.reserve(2 * low.len());
-                    let mut out = Owned::<false> {
-                        acc,
-                        alpha,
-                        lens,
-                        own_from,
-                        deferred: deferred.as_mut_ptr(),
-                        deferred_len: 0,
-                    };
-                    let mut worst = sweep::Worst {
-                        ratio: initial,
-                        pair: None,
-                    };
-                    sweep::sums::<T, _>(&law, prs, r, &k, xis, low, &mut out, &mut worst);
-                    // SAFETY: the sink wrote this many terms into the room
-                    // reserved (empty before), one per pair side at most.
-                    unsafe { deferred.set_len(out.deferred_len) };
-                    let mut out = Owned::<true> {
-                        acc,
-                        alpha,
-                        lens,
-                        own_from,
-                        deferred: deferred.as_mut_ptr(),
-                        deferred_len: 0,
-                    };
-                    sweep::sums::<T, _>(&law, prs, r, &k, xis, high, &mut out, &mut worst);
-                    Partial {
-                        contacts: touching.len as u64,
-                        worst: worst.pair.map(|p| (worst.ratio, p)),
-                        ..Partial::default()
-                    }
-                })
-                .collect()
+            // Tether and bond forces, from the state before any update,
+            // beside the pass (they read positions and velocities only).
+            let spring_f = &mut s.spring_f;
+            let (tethers, bonds) = (&self.tethers, &self.bonds);
+            let (tether_idx, bond_idx) = (&self.work.tether_idx, &self.work.bond_idx);
+            let springs = || {
+                spring_forces(spring_f, tethers, tether_idx, bonds, bond_idx, k.pos, k.vel);
+            };
+            let pass = || {
+                jobs.into_par_iter()
+                    .map(|(c, prs, xis, (deferred, touching))| {
+                        deferred.clear();
+                        let r = reach.span(c * pair_len);
+                        sweep::find::<T>(prs, r, &k, xis, touching);
+                        // The touching pairs up to the chunk's last that names a
+                        // grain below `own_from` may defer terms (two at most
+                        // each); those after it add every term directly.
+                        let (own_from, split) = own_from[c];
+                        let t = touching.entries();
+                        let (low, high) = t.split_at(t.partition_point(|&p| (p as usize) < split));
+                        deferred.reserve(2 * low.len());
+                        let mut out = Owned::<false> {
+                            acc,
+                            alpha,
+                            lens,
+                            own_from,
+                            deferred: deferred.as_mut_ptr(),
+                            deferred_len: 0,
+                        };
+                        let mut worst = sweep::Worst {
+                            ratio: initial,
+                            pair: None,
+                        };
+                        sweep::sums::<T, _>(&law, prs, r, &k, xis, low, &mut out, &mut worst);
+                        // SAFETY: the sink wrote this many terms into the room
+                        // reserved (empty before), one per pair side at most.
+                        unsafe { deferred.set_len(out.deferred_len) };
+                        let mut out = Owned::<true> {
+                            acc,
+                            alpha,
+                            lens,
+                            own_from,
+                            deferred: deferred.as_mut_ptr(),
+                            deferred_len: 0,
+                        };
+                        sweep::sums::<T, _>(&law, prs, r, &k, xis, high, &mut out, &mut worst);
+                        Partial {
+                            contacts: touching.len as u64,
+                            worst: worst.pair.map(|p| (worst.ratio, p)),
+                            ..Partial::default()
+                        }
+                    })
+                    .collect()
+            };
+            rayon::join(pass, springs).0
         };
         // The later chunks' terms, in chunk and pair order.
         for d in &s.deferred[..chunks] {

@@ -43,24 +43,29 @@ pub(super) struct Reach {
 
 impl Reach {
     /// The numbers of `pairs`, list `edits`, over grains of radii `rad`
-    /// (kept when they are already those of that list).
-    pub(super) fn prepare(&mut self, pairs: &[[u32; 2]], edits: u64, rad: &[Real]) {
+    /// (kept when they are already those of that list); on the current
+    /// rayon pool when `threads > 1`.
+    pub(super) fn prepare(&mut self, pairs: &[[u32; 2]], edits: u64, rad: &[Real], threads: usize) {
         if self.kept_for == Some((edits, pairs.len())) {
             return;
         }
         let grains = rad.len();
-        self.reach.clear();
-        self.reach.extend(pairs.iter().map(|&[i, j]| {
+        let reach = |&[i, j]: &[u32; 2]| {
             let (i, j) = (i as usize, j as usize);
             check(i, j, grains);
             rad[i] + rad[j]
-        }));
+        };
+        let dmin = |&[i, j]: &[u32; 2]| 2.0 * rad[i as usize].min(rad[j as usize]);
+        self.reach.clear();
         self.dmin.clear();
-        self.dmin.extend(
-            pairs
-                .iter()
-                .map(|&[i, j]| 2.0 * rad[i as usize].min(rad[j as usize])),
-        );
+        if threads > 1 {
+            use rayon::prelude::*;
+            self.reach.par_extend(pairs.par_iter().map(reach));
+            self.dmin.par_extend(pairs.par_iter().map(dmin));
+        } else {
+            self.reach.extend(pairs.iter().map(reach));
+            self.dmin.extend(pairs.iter().map(dmin));
+        }
         self.kept_for = Some((edits, pairs.len()));
     }
 
@@ -644,7 +649,7 @@ mod tests {
         let (mut acc, mut tq, mut xi) = (vec![V2::ZERO; n], vec![0.0; n], s.xi.clone());
         let mut t = Touching::default();
         let mut reach = Reach::default();
-        reach.prepare(&s.pairs, 0, &s.rad);
+        reach.prepare(&s.pairs, 0, &s.rad, 1);
         let r = reach.span(0);
         let mut out = Totals {
             acc: &mut acc,
