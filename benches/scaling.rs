@@ -10,7 +10,7 @@
 //!   the grain-steps of the active grains;
 //! - the peak memory per grain (VmHWM less the process's size before the
 //!   scene was built, over the grain count);
-//! - with `--threads 2` as well, the speed-up of the steps after the impact
+//! - for the two widest jets, with `--threads 2` as well: the speed-up of the steps after the impact
 //!   and whether the state is bit-identical (SHA-256 of every position,
 //!   velocity and spin, by stable id).
 //!
@@ -85,11 +85,14 @@ fn main() {
     let max_r = value("--max-r").unwrap_or(120.0);
     let repeats = value("--repeats").unwrap_or(3.0).max(1.0) as usize;
     let radii: Vec<f64> = RADII.into_iter().filter(|&r| r <= max_r).collect();
-    let widest = radii.iter().copied().fold(0.0, f64::max);
+    // The two widest jets also run on two threads: where the threads start
+    // to pay (the job's threshold, `PARALLEL_MIN_ACTIVE`) lies between them.
+    let two_from = radii.iter().rev().nth(1).or(radii.last()).copied();
+    let two_from = two_from.unwrap_or(f64::INFINITY);
     let cases: Vec<(f64, usize)> = radii
         .iter()
         .flat_map(|&r| {
-            let threads: &[usize] = if r == widest { &[1, 2] } else { &[1] };
+            let threads: &[usize] = if r >= two_from { &[1, 2] } else { &[1] };
             threads.iter().map(move |&t| (r, t))
         })
         .collect();
@@ -339,8 +342,15 @@ fn report(rounds: &[Vec<Row>], steps: u64) {
         )
         .unwrap();
     }
-    let last = |t: usize| rounds[0].iter().rposition(|r| r.threads == t);
-    if let (Some(one), Some(two)) = (last(1), last(2)) {
+    let at = |r_jet: f64, t: usize| {
+        rounds[0]
+            .iter()
+            .position(|r| r.r_jet == r_jet && r.threads == t)
+    };
+    for r_jet in RADII {
+        let (Some(one), Some(two)) = (at(r_jet, 1), at(r_jet, 2)) else {
+            continue;
+        };
         let (a, b) = (of(one), of(two));
         let speedup: Vec<f64> = a
             .iter()
@@ -349,10 +359,11 @@ fn report(rounds: &[Vec<Row>], steps: u64) {
             .collect();
         writeln!(
             md,
-            "\nThreads at R_jet = {} ({} grains): 2 threads take {} s after the impact against {} s on 1, \
-             a speed-up of **{}×** (each round's ratio); the states are {}.",
+            "\nThreads at R_jet = {} ({} grains, {:.0} active on average): 2 threads take {} s after \
+             the impact against {} s on 1, a speed-up of **{}×** (each round's ratio); the states are {}.",
             b[0].r_jet,
             b[0].grains,
+            b[0].active_share * b[0].grains as f64,
             spread_text(&field(two, |r| r.after_s), 2),
             spread_text(&field(one, |r| r.after_s), 2),
             spread_text(&speedup, 2),

@@ -14,7 +14,7 @@ pub struct JobArgs {
     /// No progress bar or summary.
     #[arg(long, short)]
     quiet: bool,
-    /// Threads for the job's steps, used while at least 100 000 grains are
+    /// Threads for the job's steps, used while at least 5 000 grains are
     /// active (fewer run faster on one; GRANJET_PARALLEL_MIN_ACTIVE sets
     /// the number); the products are bit-identical for any number.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..))]

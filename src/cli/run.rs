@@ -15,7 +15,7 @@ pub struct RunArgs {
     #[arg(long, default_value_t = 1)]
     jobs: usize,
     /// Threads for each job's steps (`--jobs N --threads T` uses N × T
-    /// threads in all), used while at least 100 000 grains are active
+    /// threads in all), used while at least 5 000 grains are active
     /// (GRANJET_PARALLEL_MIN_ACTIVE sets the number); the products are
     /// bit-identical for any number.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..))]

@@ -26,7 +26,7 @@ pub struct SubmitArgs {
     #[arg(long)]
     time: Option<String>,
     /// CPUs per task; each job runs on this many threads (while at least
-    /// 100 000 grains are active, as with `granjet run --threads`).
+    /// 5 000 grains are active, as with `granjet run --threads`).
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..))]
     cpus_per_task: u16,
     /// Memory per task, as sbatch takes it (e.g. 2G).

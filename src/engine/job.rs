@@ -27,12 +27,13 @@ pub struct RunOptions {
 
 /// Active grains from which a job's steps run on its threads, unless the
 /// environment variable [`PARALLEL_MIN_ACTIVE_VAR`] says otherwise. A
-/// threaded step meets its threads twice; with fewer active grains that
-/// costs more than the second thread saves (README, "Performance": the
-/// reference job takes twice as long on two threads as on one, a
-/// 512 000-grain jet with about 12 000 active grains 1.1–1.25 times). The
-/// bits are the same either way.
-pub const PARALLEL_MIN_ACTIVE: usize = 100_000;
+/// threaded step meets its threads twice; with few active grains that costs
+/// more than the second thread saves (README, "Performance": with threads at
+/// every step, the reference job, about 1 000 active grains, runs slower on
+/// two threads than on one, a 128 000-grain jet with 5 800 active grains on
+/// average 1.1 times faster, a 512 000-grain jet with 12 000 about 1.35
+/// times). The bits are the same either way.
+pub const PARALLEL_MIN_ACTIVE: usize = 5_000;
 
 /// The environment variable that overrides [`PARALLEL_MIN_ACTIVE`] (`0`:
 /// always use the threads).
