@@ -16,8 +16,8 @@
 //!   a list that is added in chunk order after the pass;
 //! - pass B goes over the grains, chunk by chunk: each grain adds, in the
 //!   serial order, its plane contact, its tether and bond forces (evaluated
-//!   serially beforehand into a small buffer) and scales by `1/m` and
-//!   `1/I`; then the chunk takes the integrator update that follows the
+//!   into a small buffer beside pass A) and scales by `1/m` and `1/I`;
+//!   then the chunk takes the integrator update that follows the
 //!   evaluation (the serial step's AB2 update, `Ab2Run`, on the chunk's
 //!   grains, or the closing kick of velocity Verlet).
 //!
@@ -37,9 +37,9 @@ use crate::dem::grains::Grains;
 use crate::math::{Real, V2};
 use rayon::prelude::*;
 
-/// A term of pass A for a grain of an earlier chunk: `k << 1 | (k is the
-/// pair's second grain)`, the pair's force on its first grain, and the
-/// term `R_k Ft` taken from the grain's torque.
+/// A deferred term of pass A (for a grain below the chunk's `own_from`):
+/// `k << 1 | (k is the pair's second grain)`, the pair's force on its first
+/// grain, and the term `R_k Ft` taken from the grain's torque.
 #[derive(Clone, Copy, Debug)]
 struct Deferred {
     ent: u32,
@@ -50,9 +50,10 @@ struct Deferred {
 /// The sink of one pair chunk's sweep: a grain from `own_from` on takes
 /// its terms directly, any other grain's terms wait in `deferred`. With
 /// `ALL`, every grain is known to be from `own_from` on (the pairs after
-/// the chunk's last one that names a lower grain), and nothing is tested. The deferred
-/// terms are written into reserved room by a pointer, so that the sweep's
-/// loop makes no call (a call would spill its vector registers every pair).
+/// the chunk's last one that names a lower grain), and nothing is tested.
+/// The deferred terms are written into reserved room by a pointer, so that
+/// the sweep's loop makes no call (a call would spill its vector registers
+/// at every pair).
 struct Owned<const ALL: bool> {
     acc: Shared<V2>,
     alpha: Shared<Real>,
@@ -68,15 +69,15 @@ struct Owned<const ALL: bool> {
 
 impl<const ALL: bool> Owned<ALL> {
     /// Add `f` (negated for a pair's second grain, `side` 1) and take `t`
-    /// from the torque of grain `k`, or defer both when another chunk owns it.
+    /// from the torque of grain `k`, or defer both when `k` is below `own_from`.
     ///
     /// # Safety
     /// `k` is below the held lengths, and this is one of the two calls for
     /// a touching pair of the chunk (so the reserved room holds the term).
     #[inline(always)]
     unsafe fn one(&mut self, k: usize, side: u32, f: V2, t: Option<Real>) {
-        // SAFETY: as the caller promises; this chunk owns grain `k` when
-        // it writes it.
+        // SAFETY: as the caller promises; a grain from `own_from` on is
+        // written by this chunk alone (`Scratch::own_from`).
         unsafe {
             if ALL || k >= self.own_from {
                 let a = self.acc.at(k);
@@ -125,7 +126,7 @@ pub(super) struct Scratch {
     own_from: Vec<(usize, usize)>,
     /// `nlist.builds`, chunk length and grain count `own_from` was found for.
     own_for: Option<(u64, usize, usize)>,
-    /// Per pair chunk, its terms for grains of earlier chunks.
+    /// Per pair chunk, its terms for grains below its `own_from`.
     deferred: Vec<Vec<Deferred>>,
     /// Per pair chunk, its touching pairs.
     touching: Vec<sweep::Touching>,
@@ -143,7 +144,7 @@ pub(super) struct Scratch {
 }
 
 /// A pointer to the start of a per-grain array that the chunks of pass A
-/// write through, each to the grains it owns.
+/// write through, each to the grains from its `own_from` on that it names.
 #[derive(Clone, Copy)]
 struct Shared<T>(*mut T);
 // SAFETY: used only in pass A, where every element is written by the one
