@@ -501,8 +501,13 @@ wait $pid || true
         })
         .collect();
     steps.sort();
-    assert_eq!(steps.len(), 2, "the last two checkpoints are kept");
-    let (older, newest) = (steps[0], steps[1]);
+    // The job keeps the last two; a kill between writing a checkpoint and
+    // removing the oldest leaves three, and the newest two are the ones kept.
+    assert!(
+        matches!(steps.len(), 2 | 3),
+        "the last two checkpoints are kept: {steps:?}"
+    );
+    let (older, newest) = (steps[steps.len() - 2], steps[steps.len() - 1]);
     for (case, start, back) in [
         // The segment that leads to the newest checkpoint: back to the older one.
         (
