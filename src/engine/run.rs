@@ -657,7 +657,7 @@ fn run_job_dir(spec: &JobSpec, scene: &Scene, ctx: &RunContext) -> Result<Outcom
             }
             let (sink, tel) = out.take().expect("segment open");
             close(sink, tel, st.checkpointed_at)?;
-            if st.checkpointed_at > 0 && !ck.dir().is_dir() {
+            let removed = || {
                 warn(
                     dir,
                     &format!(
@@ -666,10 +666,21 @@ fn run_job_dir(spec: &JobSpec, scene: &Scene, ctx: &RunContext) -> Result<Outcom
                          one is written now)",
                         ck.dir().display()
                     ),
-                );
+                )
+            };
+            if st.checkpointed_at > 0 && !ck.dir().is_dir() {
+                removed();
             }
             st.checkpointed_at = step;
-            let path = checkpoint(&st)?;
+            let path = match checkpoint(&st) {
+                // Removed while this checkpoint was being written (the job's
+                // directory still there): once more.
+                Err(_) if dir.is_dir() && !ck.dir().is_dir() => {
+                    removed();
+                    checkpoint(&st)?
+                }
+                written => written?,
+            };
             last_checkpoint = std::time::Instant::now();
             log(
                 dir,
