@@ -68,6 +68,25 @@ struct Owned<const ALL: bool> {
 }
 
 impl<const ALL: bool> Owned<ALL> {
+    /// The sink of a chunk whose deferred terms go into `deferred` (empty,
+    /// with the room reserved).
+    fn new(
+        acc: Shared<V2>,
+        alpha: Shared<Real>,
+        lens: (usize, usize),
+        own_from: usize,
+        deferred: &mut Vec<Deferred>,
+    ) -> Self {
+        Owned {
+            acc,
+            alpha,
+            lens,
+            own_from,
+            deferred: deferred.as_mut_ptr(),
+            deferred_len: 0,
+        }
+    }
+
     /// Add `f` (negated for a pair's second grain, `side` 1) and take `t`
     /// from the torque of grain `k`, or defer both when `k` is below `own_from`.
     ///
@@ -572,14 +591,7 @@ impl System {
                         let t = touching.entries();
                         let (low, high) = t.split_at(t.partition_point(|&p| (p as usize) < split));
                         deferred.reserve(2 * low.len());
-                        let mut out = Owned::<false> {
-                            acc,
-                            alpha,
-                            lens,
-                            own_from,
-                            deferred: deferred.as_mut_ptr(),
-                            deferred_len: 0,
-                        };
+                        let mut out = Owned::<false>::new(acc, alpha, lens, own_from, deferred);
                         let mut worst = sweep::Worst {
                             ratio: initial,
                             pair: None,
@@ -588,14 +600,7 @@ impl System {
                         // SAFETY: the sink wrote this many terms into the room
                         // reserved (empty before), one per pair side at most.
                         unsafe { deferred.set_len(out.deferred_len) };
-                        let mut out = Owned::<true> {
-                            acc,
-                            alpha,
-                            lens,
-                            own_from,
-                            deferred: deferred.as_mut_ptr(),
-                            deferred_len: 0,
-                        };
+                        let mut out = Owned::<true>::new(acc, alpha, lens, own_from, deferred);
                         sweep::sums::<T, _>(&law, prs, r, &k, xis, high, &mut out, &mut worst);
                         Partial {
                             contacts: touching.len as u64,
