@@ -194,6 +194,10 @@ pub struct TaskArgs {
 
 /// Run one array task's jobs; after Slurm's time-limit warning, requeue it.
 pub fn task(a: TaskArgs) -> Result<()> {
+    // First: Slurm may send the time-limit warning up to a minute early, so
+    // it can come at the task's start. Caught, it stops the jobs before they
+    // begin and the task requeues itself; uncaught, it would end the task.
+    granjet::engine::signals::install();
     let c = Campaign::load(&a.campaign)?;
     let index = match a.index {
         Some(i) => i,
