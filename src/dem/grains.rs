@@ -340,25 +340,33 @@ mod tests {
     }
 
     /// Every way of moving the arrays (in place for an ascending order,
-    /// swapped in or copied back otherwise) gives the grains `order` names.
+    /// swapped in or copied back otherwise) gives the grains `order` names,
+    /// on one thread and with the two groups of arrays on two.
     #[test]
     fn every_reordering_path_gives_the_named_grains() {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
         let cases: [(usize, &[u32]); 4] = [
             (3, &[3, 5, 6, 9]),             // ascending: in place, grains dropped
             (2, &[9, 2, 4, 3, 8, 5]),       // prefix shorter: swapped in
             (7, &[9, 7]),                   // prefix longer: copied back
             (0, &[4, 0, 1, 2, 3, 5, 6, 7]), // from the start
         ];
-        for (start, order) in cases {
+        for (threads, (start, order)) in [1, 2].into_iter().flat_map(|t| cases.map(|c| (t, c))) {
             let old = ten();
             let mut g = old.clone();
-            g.permute_from(start, order, &mut PermuteScratch::default(), 1);
+            pool.install(|| g.permute_from(start, order, &mut PermuteScratch::default(), threads));
             let names: Vec<usize> = (0..start)
                 .chain(order.iter().map(|&k| k as usize))
                 .collect();
             assert_eq!(g.len(), names.len());
             for (q, &k) in names.iter().enumerate() {
-                assert_eq!(g.id[q], old.id[k], "start {start}, order {order:?}");
+                assert_eq!(
+                    g.id[q], old.id[k],
+                    "{threads} threads, start {start}, order {order:?}"
+                );
                 assert_eq!(g.kind[q], old.kind[k]);
                 assert_eq!(g.species[q], old.species[k]);
                 assert_eq!(g.radius[q], old.radius[k]);
