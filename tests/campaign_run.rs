@@ -151,3 +151,70 @@ fn a_refused_campaign_creates_nothing() {
         "nothing may be written"
     );
 }
+
+#[test]
+fn plan_estimates_the_wall_time_of_jobs_run_at_once() {
+    use granjet::engine::cost::{human, makespan, JobCost};
+    let dir = tempfile::tempdir().unwrap();
+    // Three jobs of 150 000 grains (estimated, not run), two of them frictional.
+    let c = dir.path().join("big.toml");
+    let text = CAMPAIGN
+        .replace("grains = 250\nr_jet = 4.0", "grains = 150000\nr_jet = 60.0")
+        .replace("seeds = [1, 2]", "seeds = [1]")
+        .replace("mu_p = [0.0, 0.4]", "mu_p = [0.0, 0.4, 0.8]")
+        .replace("default_for = [0.0, 0.4]", "default_for = [0.0, 0.4, 0.8]");
+    std::fs::write(&c, text).unwrap();
+    let costs: Vec<JobCost> = granjet::campaign::Campaign::load(&c)
+        .unwrap()
+        .jobs
+        .iter()
+        .map(|j| JobCost::estimate(&j.spec))
+        .collect();
+    assert_eq!(costs.len(), 3);
+    let plan = |args: &[&str]| {
+        let mut a = vec!["plan", "big.toml"];
+        a.extend_from_slice(args);
+        let o = granjet(&a, dir.path()).output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8(o.stdout).unwrap()
+    };
+    let serial: f64 = costs.iter().map(JobCost::seconds).sum();
+    let out = plan(&[]);
+    assert!(
+        out.contains(&format!("total: {} on one core", human(serial))),
+        "{out}"
+    );
+    assert!(
+        out.contains(&format!(
+            "with --jobs 1 --threads 1: {} of wall time on 1 core ",
+            human(serial)
+        )),
+        "{out}"
+    );
+    // Two at a time: the frictionless job and the first frictional one, then
+    // the second frictional one on the worker that frees first.
+    let two = makespan(costs.iter().map(JobCost::seconds), 2);
+    assert!(two < serial && two > serial / 2.0);
+    let out = plan(&["--jobs", "2"]);
+    assert!(
+        out.contains(&format!(
+            "with --jobs 2 --threads 1: {} of wall time on 2 cores",
+            human(two)
+        )),
+        "{out}"
+    );
+    // Two threads: every job is above 128k grains, 1.11x.
+    let threaded = makespan(costs.iter().map(|k| k.seconds() / 1.11), 2);
+    let out = plan(&["--jobs", "2", "--threads", "2"]);
+    assert!(
+        out.contains(&format!("{} of wall time on 4 cores", human(threaded))),
+        "{out}"
+    );
+    assert!(out.contains("threads speed up 3 of the 3 jobs"), "{out}");
+    // More threads than any machine has cores: said.
+    let out = plan(&["--jobs", "300", "--threads", "300"]);
+    assert!(
+        out.contains("note: this machine has") && out.contains("for the 90000 threads"),
+        "{out}"
+    );
+}

@@ -2,7 +2,7 @@
 
 use clap::Args;
 use granjet::campaign::Campaign;
-use granjet::engine::cost::JobCost;
+use granjet::engine::cost::{self, human, JobCost};
 use std::path::PathBuf;
 
 /// Arguments of `granjet plan`.
@@ -10,11 +10,19 @@ use std::path::PathBuf;
 pub struct PlanArgs {
     /// The campaign file (TOML).
     campaign: PathBuf,
+    /// Jobs run at once, as `granjet run --jobs` (the estimate gives each
+    /// thread a core).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..))]
+    jobs: u16,
+    /// Threads per job, as `granjet run --threads`.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..))]
+    threads: u16,
 }
 
 /// Run it.
 pub fn run(a: PlanArgs) -> granjet::error::Result<()> {
     let c = Campaign::load(&a.campaign)?;
+    let (jobs, threads) = (usize::from(a.jobs), usize::from(a.threads));
     println!(
         "campaign {} ({}): {} jobs",
         c.name,
@@ -25,10 +33,8 @@ pub fn run(a: PlanArgs) -> granjet::error::Result<()> {
         "{:<16}  {:<4}  {:>5}  {:<10}  {:>5}  {:>5}  {:>7}  {:>8}  {:>10}",
         "job id", "disp", "mu_p", "material", "phi0", "seed", "grains", "steps", "est. time"
     );
-    let mut total = 0.0;
-    for j in &c.jobs {
-        let cost = JobCost::estimate(&j.spec);
-        total += cost.seconds();
+    let costs: Vec<JobCost> = c.jobs.iter().map(|j| JobCost::estimate(&j.spec)).collect();
+    for (j, cost) in c.jobs.iter().zip(&costs) {
         println!(
             "{:<16}  {:<4}  {:>5}  {:<10}  {:>5}  {:>5}  {:>7}  {:>8}  {:>10}",
             j.id,
@@ -39,16 +45,41 @@ pub fn run(a: PlanArgs) -> granjet::error::Result<()> {
             j.seed,
             cost.grains,
             cost.steps,
-            granjet::engine::cost::human(cost.seconds())
+            human(cost.seconds_on(threads))
         );
     }
+    let one_core: f64 = costs.iter().map(JobCost::seconds).sum();
     println!(
         "total: {} on one core ({:.2e} grain-steps at {:.1e} grain-steps/s frictionless, {:.1e} frictional: \
          the reference jobs' measured rates)",
-        granjet::engine::cost::human(total),
-        c.jobs.iter().map(|j| JobCost::estimate(&j.spec).grain_steps()).sum::<f64>(),
-        granjet::engine::cost::GRAIN_STEPS_PER_SECOND_FRICTIONLESS,
-        granjet::engine::cost::GRAIN_STEPS_PER_SECOND_FRICTIONAL
+        human(one_core),
+        costs.iter().map(JobCost::grain_steps).sum::<f64>(),
+        cost::GRAIN_STEPS_PER_SECOND_FRICTIONLESS,
+        cost::GRAIN_STEPS_PER_SECOND_FRICTIONAL
     );
+    let wall = cost::makespan(costs.iter().map(|k| k.seconds_on(threads)), jobs);
+    let cores = jobs * threads;
+    let mut line = format!(
+        "with --jobs {jobs} --threads {threads}: {} of wall time on {cores} core{} (jobs in campaign \
+         order, each to the first free worker)",
+        human(wall),
+        if cores == 1 { "" } else { "s" }
+    );
+    if threads > 1 {
+        let sped = costs.iter().filter(|k| k.speedup(threads) > 1.0).count();
+        line += &format!(
+            "; threads speed up {sped} of the {} jobs, those of at least 128k grains (1.11x) and 512k \
+             (1.36x): the two-thread speed-ups measured, more threads counted as two",
+            costs.len()
+        );
+    }
+    println!("{line}");
+    let have = std::thread::available_parallelism().map_or(1, usize::from);
+    if cores > have {
+        println!(
+            "note: this machine has {have} cores for the {cores} threads: they would share cores, \
+             and the jobs take longer than estimated"
+        );
+    }
     Ok(())
 }

@@ -12,6 +12,14 @@ pub const GRAIN_STEPS_PER_SECOND_FRICTIONLESS: f64 = 1.9e8;
 /// rotation cost about 80 % more.
 pub const GRAIN_STEPS_PER_SECOND_FRICTIONAL: f64 = 1.06e8;
 
+/// Two-thread speed-ups of whole jets measured by the scaling bench
+/// (`results/bench/scaling.md`, README, Performance), by grains at the start:
+/// 1.11× at 128 265 grains and 1.36× at 512 529. A job takes the speed-up of
+/// the largest measured size it reaches, and none below 128 000 grains (a
+/// jet of 8 000 grains keeps fewer than the 5 000 active grains the threads
+/// start at). More than two threads were not measured: they count as two.
+pub const THREAD_SPEEDUPS: [(usize, f64); 2] = [(128_000, 1.11), (512_000, 1.36)];
+
 /// The size of a job.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct JobCost {
@@ -61,6 +69,38 @@ impl JobCost {
     pub fn seconds(&self) -> f64 {
         self.grain_steps() / self.rate()
     }
+
+    /// The speed-up of `threads` threads (a core each) over one
+    /// ([`THREAD_SPEEDUPS`]).
+    pub fn speedup(&self, threads: usize) -> f64 {
+        if threads < 2 {
+            return 1.0;
+        }
+        THREAD_SPEEDUPS
+            .iter()
+            .rev()
+            .find(|&&(grains, _)| self.grains >= grains)
+            .map_or(1.0, |&(_, s)| s)
+    }
+
+    /// Estimated wall seconds on `threads` threads, a core each.
+    pub fn seconds_on(&self, threads: usize) -> f64 {
+        self.seconds() / self.speedup(threads)
+    }
+}
+
+/// Wall seconds to run jobs of `seconds` each, in this order, `jobs` at a
+/// time, each started when a worker is free (as `granjet run` hands them
+/// out, a core per thread).
+pub fn makespan(seconds: impl IntoIterator<Item = f64>, jobs: usize) -> f64 {
+    let mut free = vec![0.0_f64; jobs.max(1)];
+    for s in seconds {
+        let k = (0..free.len())
+            .min_by(|&a, &b| free[a].total_cmp(&free[b]))
+            .expect("at least one worker");
+        free[k] += s;
+    }
+    free.into_iter().fold(0.0, f64::max)
 }
 
 /// `1h 02m`, `3m 20s`, `12.3 s`.
@@ -73,5 +113,39 @@ pub fn human(seconds: f64) -> String {
         format!("{}m {:02}s", s / 60, s % 60)
     } else {
         format!("{seconds:.1} s")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn makespan_hands_each_job_to_the_first_free_worker() {
+        // One worker: the sum.
+        assert_eq!(makespan([3.0, 1.0, 2.0], 1), 6.0);
+        // Two: 3 | 1 then 2 on the worker free at 1 -> 3 and 3.
+        assert_eq!(makespan([3.0, 1.0, 2.0], 2), 3.0);
+        // In order, not sorted: 1 | 1, then 4 on one of them -> 5.
+        assert_eq!(makespan([1.0, 1.0, 4.0], 2), 5.0);
+        // More workers than jobs: the longest job.
+        assert_eq!(makespan([2.0, 5.0], 8), 5.0);
+        assert_eq!(makespan([], 2), 0.0);
+    }
+
+    #[test]
+    fn threads_speed_up_only_the_measured_sizes() {
+        let job = |grains| JobCost {
+            grains,
+            steps: 1000,
+            frictional: false,
+        };
+        assert_eq!(job(8067).speedup(2), 1.0);
+        assert_eq!(job(127_999).speedup(2), 1.0);
+        assert_eq!(job(128_265).speedup(2), 1.11);
+        assert_eq!(job(600_000).speedup(4), 1.36);
+        assert_eq!(job(600_000).speedup(1), 1.0);
+        let j = job(512_529);
+        assert!((j.seconds_on(2) * 1.36 - j.seconds()).abs() < 1e-9 * j.seconds());
     }
 }
