@@ -27,7 +27,8 @@
 //! 24      4     job_id length n       u32
 //! 28      n     job_id                UTF-8
 //! 28+n    8     payload length m      u64
-//! 36+n    m     payload               bincode 2, standard config, of the state via serde
+//! 36+n    m     payload               zstd frame (level 1) of the state's bincode 2
+//!                                       encoding (standard config, via serde)
 //! 36+n+m  16    XXH3-128 of bytes [0, 36+n+m), as a little-endian u128
 //! ```
 //!
@@ -40,6 +41,12 @@
 //! 512 000-grain jet, against about 8.5 s of steps between two checkpoints (20 d/u0) on one
 //! thread. The damage to detect is a torn or altered file, not an adversary, and XXH3 reads
 //! many GB/s.
+//!
+//! From version 5 on the payload is compressed (zstd, level 1): the 65 MB state of a
+//! 512 000-grain jet takes 4.1 MB, most of its grains cruising with the same velocity and
+//! no acceleration, and writing it costs less than the writes of the raw bytes saved.
+//! Version 4 (the same layout, the payload as it is) is still read, so that a job resumes
+//! across the change.
 //!
 //! # Reading
 //!
@@ -72,7 +79,14 @@ pub struct Header {
 }
 
 /// Current on-disk format version.
-pub const FORMAT_VERSION: u32 = 4;
+pub const FORMAT_VERSION: u32 = 5;
+
+/// The oldest format version still read: 4, whose payload is not compressed.
+const OLDEST_READ_VERSION: u32 = 4;
+
+/// The zstd level of the payload: the fastest of the standard levels. On the state of a
+/// 512 000-grain jet, levels 1 and 3 compress to 4.1 and 3.8 MB, at 0.09 and 0.16 s.
+const ZSTD_LEVEL: i32 = 1;
 
 /// The first format version whose checksum is an XXH3-128 (the versions before it end
 /// with a SHA-256).
@@ -180,15 +194,34 @@ pub struct Loaded<T> {
 }
 
 /// A directory of checkpoints for one job.
+///
+/// A handle keeps the buffer of its last write for the next one (clones share it): a
+/// checkpoint of a 512 000-grain jet is 65 MB, and a buffer made anew each time costs its
+/// page faults again.
 #[derive(Clone, Debug)]
 pub struct CheckpointDir {
     dir: PathBuf,
+    buffer: Buffer,
+}
+
+/// The bytes of the last checkpoint written, shown by their size only.
+#[derive(Clone, Default)]
+struct Buffer(std::sync::Arc<std::sync::Mutex<Vec<u8>>>);
+
+impl std::fmt::Debug for Buffer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let capacity = self.0.lock().map_or(0, |b| b.capacity());
+        write!(f, "Buffer({capacity} bytes)")
+    }
 }
 
 impl CheckpointDir {
     /// A handle on the checkpoint directory `dir`; nothing is touched until a call.
     pub fn new(dir: impl Into<PathBuf>) -> Self {
-        Self { dir: dir.into() }
+        Self {
+            dir: dir.into(),
+            buffer: Buffer::default(),
+        }
     }
 
     /// The directory this handle writes to.
@@ -232,9 +265,24 @@ impl CheckpointDir {
                 header.format_version
             )));
         }
-        let payload = bincode::serde::encode_to_vec(state, bincode::config::standard())
-            .map_err(|e| invalid(format!("cannot encode the state: {e}")))?;
-        let bytes = encode_container(header, &payload).map_err(invalid)?;
+        // A poisoned lock only means a panic during an earlier write: the buffer is
+        // cleared before use all the same.
+        let mut bytes = self
+            .buffer
+            .0
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        encode_container_into(&mut bytes, header, |out| {
+            let fail = |e: &dyn std::fmt::Display| format!("cannot encode the state: {e}");
+            let zstd = zstd::Encoder::new(out, ZSTD_LEVEL).map_err(|e| fail(&e))?;
+            // bincode writes value by value: buffered, so that zstd takes large blocks.
+            let mut w = io::BufWriter::with_capacity(1 << 16, zstd);
+            bincode::serde::encode_into_std_write(state, &mut w, bincode::config::standard())
+                .map_err(|e| fail(&e))?;
+            let zstd = w.into_inner().map_err(|e| fail(e.error()))?;
+            zstd.finish().map(|_| ()).map_err(|e| fail(&e))
+        })
+        .map_err(invalid)?;
 
         fs::create_dir_all(&self.dir).map_err(|source| io_err(&self.dir, source))?;
         let temp_path = self.dir.join(format!(
@@ -473,7 +521,24 @@ fn is_temp_name(name: &str) -> bool {
 }
 
 /// The whole file for `header` (its `format_version` written as given) and `payload`.
+#[cfg(test)]
 fn encode_container(header: &Header, payload: &[u8]) -> Result<Vec<u8>, String> {
+    let mut out = Vec::new();
+    encode_container_into(&mut out, header, |o| {
+        o.extend_from_slice(payload);
+        Ok(())
+    })?;
+    Ok(out)
+}
+
+/// Replaces the contents of `out` with the whole file for `header` (its `format_version`
+/// written as given) and the payload `payload` appends to `out`, in place: the payload is
+/// encoded where it is stored, and its length written in front of it afterwards.
+fn encode_container_into(
+    out: &mut Vec<u8>,
+    header: &Header,
+    payload: impl FnOnce(&mut Vec<u8>) -> Result<(), String>,
+) -> Result<(), String> {
     let job = header.job_id.as_bytes();
     let job_len = u32::try_from(job.len()).map_err(|_| {
         format!(
@@ -482,19 +547,21 @@ fn encode_container(header: &Header, payload: &[u8]) -> Result<Vec<u8>, String> 
             u32::MAX
         )
     })?;
-    let trailer = checksum_len(header.format_version);
-    let mut out = Vec::with_capacity(8 + 4 + 4 + 8 + 4 + job.len() + 8 + payload.len() + trailer);
+    out.clear();
     out.extend_from_slice(&MAGIC);
     out.extend_from_slice(&header.format_version.to_le_bytes());
     out.extend_from_slice(&header.physics_version.to_le_bytes());
     out.extend_from_slice(&header.step.to_le_bytes());
     out.extend_from_slice(&job_len.to_le_bytes());
     out.extend_from_slice(job);
-    out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
-    out.extend_from_slice(payload);
-    let sum = checksum(header.format_version, &out);
+    let at = out.len();
+    out.extend_from_slice(&0u64.to_le_bytes());
+    payload(out)?;
+    let m = (out.len() - at - 8) as u64;
+    out[at..at + 8].copy_from_slice(&m.to_le_bytes());
+    let sum = checksum(header.format_version, out);
     out.extend_from_slice(&sum);
-    Ok(out)
+    Ok(())
 }
 
 /// A bounds-checked reader over a byte slice.
@@ -535,7 +602,7 @@ impl<'a> Cursor<'a> {
 }
 
 /// Check magic, header, lengths and checksum. Returns the header and, when the file is of
-/// [`FORMAT_VERSION`], its payload; `Err` is the reason the file is damaged.
+/// a format version this build reads, its payload; `Err` is the reason the file is damaged.
 fn parse_container(bytes: &[u8]) -> Result<(Header, Option<&[u8]>), String> {
     if bytes.is_empty() {
         return Err("the file is empty (0 bytes)".to_owned());
@@ -572,7 +639,7 @@ fn parse_container(bytes: &[u8]) -> Result<(Header, Option<&[u8]>), String> {
     };
 
     let sum_len = checksum_len(format_version);
-    let payload = if format_version == FORMAT_VERSION {
+    let payload = if (OLDEST_READ_VERSION..=FORMAT_VERSION).contains(&format_version) {
         let payload_len = cur.u64("payload length")?;
         let left = cur.remaining();
         if payload_len > left as u64 {
@@ -651,14 +718,31 @@ fn decode_checkpoint<T: serde::de::DeserializeOwned>(
         _ => return Ok(Decoded::Incompatible(header)),
     };
     let config = bincode::config::standard().with_limit::<DECODE_LIMIT>();
-    let (state, used): (T, usize) = bincode::serde::decode_from_slice(payload, config)
-        .map_err(|e| format!("the payload does not decode as the expected state: {e}"))?;
-    if used != payload.len() {
-        return Err(format!(
-            "the payload does not decode as the expected state: {} of its {} bytes are left over",
-            payload.len() - used,
-            payload.len()
-        ));
+    let fail = |e: &dyn std::fmt::Display| {
+        format!("the payload does not decode as the expected state: {e}")
+    };
+    if header.format_version == OLDEST_READ_VERSION {
+        let (state, used): (T, usize) =
+            bincode::serde::decode_from_slice(payload, config).map_err(|e| fail(&e))?;
+        if used != payload.len() {
+            return Err(fail(&format!(
+                "{} of its {} bytes are left over",
+                payload.len() - used,
+                payload.len()
+            )));
+        }
+        return Ok(Decoded::Usable(header, state));
+    }
+    let mut zstd = zstd::Decoder::with_buffer(payload).map_err(|e| fail(&e))?;
+    let state: T = bincode::serde::decode_from_std_read(&mut zstd, config).map_err(|e| fail(&e))?;
+    let mut rest = Vec::new();
+    let left = io::Read::read_to_end(&mut io::Read::take(&mut zstd, 1 << 20), &mut rest)
+        .map_err(|e| fail(&e))?;
+    if left > 0 {
+        return Err(fail(&format!(
+            "{left}{} bytes of the decompressed payload are left over",
+            if left == 1 << 20 { " or more" } else { "" }
+        )));
     }
     Ok(Decoded::Usable(header, state))
 }
@@ -772,11 +856,11 @@ mod tests {
         assert_eq!(&bytes[16..24], &0x0102_0304_0506u64.to_le_bytes());
         assert_eq!(&bytes[24..28], &(n as u32).to_le_bytes());
         assert_eq!(&bytes[28..28 + n], JOB.as_bytes());
-        let payload = bincode::serde::encode_to_vec(&s, bincode::config::standard()).unwrap();
-        let m = payload.len();
-        assert_eq!(&bytes[28 + n..36 + n], &(m as u64).to_le_bytes());
-        assert_eq!(&bytes[36 + n..36 + n + m], &payload[..]);
+        let m = u64::from_le_bytes(bytes[28 + n..36 + n].try_into().unwrap()) as usize;
         assert_eq!(bytes.len(), 36 + n + m + 16);
+        // The payload is a zstd frame of the state's bincode encoding.
+        let raw = bincode::serde::encode_to_vec(&s, bincode::config::standard()).unwrap();
+        assert_eq!(zstd::decode_all(&bytes[36 + n..36 + n + m]).unwrap(), raw);
         assert_eq!(
             &bytes[36 + n + m..],
             xxhash_rust::xxh3::xxh3_128(&bytes[..36 + n + m]).to_le_bytes()
@@ -1040,6 +1124,38 @@ mod tests {
     }
 
     #[test]
+    fn format_4_with_its_payload_uncompressed_is_still_read() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = CheckpointDir::new(tmp.path());
+        let s = state(4);
+        let raw = bincode::serde::encode_to_vec(&s, bincode::config::standard()).unwrap();
+        let v4 = Header {
+            format_version: OLDEST_READ_VERSION,
+            ..header(500)
+        };
+        fs::write(dir.path_of(500), encode_container(&v4, &raw).unwrap()).unwrap();
+        let loaded = dir.load_latest::<State>(PHYS, JOB).unwrap().unwrap();
+        assert_eq!((&loaded.header, &loaded.state), (&v4, &s));
+        // Bytes after the state are damage in format 4 as in 5.
+        let mut longer = raw.clone();
+        longer.push(0);
+        let bytes = encode_container(&v4, &longer).unwrap();
+        let why = decode_checkpoint::<State>(&bytes, 500, PHYS, JOB)
+            .err()
+            .unwrap();
+        assert!(
+            why.contains("1 of its") && why.contains("left over"),
+            "{why}"
+        );
+        // A format-5 file whose payload is not a zstd frame is damage, not a panic.
+        let bytes = encode_container(&header(500), &raw).unwrap();
+        let why = decode_checkpoint::<State>(&bytes, 500, PHYS, JOB)
+            .err()
+            .unwrap();
+        assert!(why.contains("does not decode"), "{why}");
+    }
+
+    #[test]
     fn wrong_state_type_is_corrupt() {
         let tmp = tempfile::tempdir().unwrap();
         let dir = CheckpointDir::new(tmp.path());
@@ -1121,10 +1237,11 @@ mod tests {
             assert!(decode_checkpoint::<State>(&bytes, 0, PHYS, JOB).is_err());
         }
         // Intact files whose payload claims absurd lengths: refused, not allocated.
-        for payload in [
+        for raw in [
             vec![0xfd, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff],
             vec![0xfd, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x80],
         ] {
+            let payload = zstd::encode_all(&raw[..], ZSTD_LEVEL).unwrap();
             let bytes = encode_container(&header(0), &payload).unwrap();
             assert!(decode_checkpoint::<String>(&bytes, 0, PHYS, JOB).is_err());
             assert!(decode_checkpoint::<Vec<u64>>(&bytes, 0, PHYS, JOB).is_err());
