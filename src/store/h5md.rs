@@ -32,6 +32,11 @@
 //!
 //! The same calls give the same file: object modification times are not recorded and no
 //! clock value is written anywhere.
+//!
+//! Frame data are chunked one frame (and up to 16 384 slots) per chunk, with the shuffle and
+//! deflate filters. The writer encodes each chunk itself, as those filters would, and stores
+//! it whole (`H5Dwrite_chunk`); HDF5 decodes it through the filters on reading, as any
+//! chunk.
 
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
@@ -41,10 +46,7 @@ use std::sync::{Arc, Mutex};
 use std::thread;
 
 use hdf5::types::{FixedAscii, FixedUnicode, TypeDescriptor, VarLenUnicode};
-use hdf5::{
-    Attribute, Dataset, Extent, File, Group, H5Type, Hyperslab, Location, Selection, SimpleExtents,
-    SliceOrIndex,
-};
+use hdf5::{Attribute, Dataset, Extent, File, Group, H5Type, Location, SimpleExtents};
 
 /// Errors of the frame writer; every variant names the file.
 #[derive(Debug, thiserror::Error)]
@@ -291,13 +293,111 @@ impl GroupHandles {
     }
 }
 
-/// Reused buffers for one frame's masked copies.
-#[derive(Default)]
+/// Reused buffers for one frame's masked copies, and the chunk encoder.
 struct Scratch {
     vec64: Vec<[f64; 2]>,
     vec32: Vec<[f32; 2]>,
     scalar: Vec<f64>,
     ids: Vec<i64>,
+    encoder: ChunkEncoder,
+}
+
+impl Scratch {
+    fn new(level: u8) -> Self {
+        Self {
+            vec64: Vec::new(),
+            vec32: Vec::new(),
+            scalar: Vec::new(),
+            ids: Vec::new(),
+            encoder: ChunkEncoder::new(level),
+        }
+    }
+}
+
+/// A number stored in a frame's `value` datasets, as its little-endian bytes (the byte
+/// order of the datasets' types).
+trait LeBytes<const N: usize>: Copy {
+    fn le(self) -> [u8; N];
+}
+
+impl LeBytes<4> for f32 {
+    fn le(self) -> [u8; 4] {
+        self.to_le_bytes()
+    }
+}
+
+impl LeBytes<8> for f64 {
+    fn le(self) -> [u8; 8] {
+        self.to_le_bytes()
+    }
+}
+
+impl LeBytes<8> for i64 {
+    fn le(self) -> [u8; 8] {
+        self.to_le_bytes()
+    }
+}
+
+/// Encodes a frame's chunks as the datasets' filters (shuffle, then deflate) would, so that
+/// they are stored whole (`H5Dwrite_chunk`) and HDF5 neither caches nor filters them: the
+/// frame writer's work is then the compression alone.
+struct ChunkEncoder {
+    deflate: flate2::Compress,
+    shuffled: Vec<u8>,
+    out: Vec<u8>,
+}
+
+impl ChunkEncoder {
+    fn new(level: u8) -> Self {
+        Self {
+            // The zlib format (header and Adler-32), which the deflate filter stores.
+            deflate: flate2::Compress::new(flate2::Compression::new(u32::from(level)), true),
+            shuffled: Vec::new(),
+            out: Vec::new(),
+        }
+    }
+
+    /// Encodes one chunk of `len` values: `values`, then `fill` up to `len`. The shuffle
+    /// filter's layout is every value's first byte, then every value's second, and so on.
+    fn encode<T: LeBytes<N>, const N: usize>(
+        &mut self,
+        values: &[T],
+        fill: T,
+        len: usize,
+    ) -> R<&[u8]> {
+        self.shuffled.clear();
+        self.shuffled.resize(len * N, 0);
+        let all = values
+            .iter()
+            .copied()
+            .chain(std::iter::repeat(fill))
+            .take(len);
+        for (e, v) in all.enumerate() {
+            for (b, byte) in v.le().into_iter().enumerate() {
+                self.shuffled[b * len + e] = byte;
+            }
+        }
+        self.deflate.reset();
+        self.out.clear();
+        // zlib's bound on the stored size (`compressBound`); grown if ever short.
+        let n = self.shuffled.len();
+        self.out.reserve(n + (n >> 12) + (n >> 14) + (n >> 25) + 13);
+        loop {
+            let used = usize::try_from(self.deflate.total_in()).expect("chunk fits in memory");
+            let status = self
+                .deflate
+                .compress_vec(
+                    &self.shuffled[used..],
+                    &mut self.out,
+                    flate2::FlushCompress::Finish,
+                )
+                .map_err(|e| Fail::Hdf5(format!("cannot deflate a chunk ({e})").into()))?;
+            if status == flate2::Status::StreamEnd {
+                return Ok(&self.out);
+            }
+            self.out.reserve(self.out.capacity().max(64));
+        }
+    }
 }
 
 /// One stored chunk of a dataset: where it starts, which filters it skipped, its bytes.
@@ -321,39 +421,49 @@ struct RawCopy {
 fn read_chunk(ds: &Dataset, offset: &[u64], mask: &mut u32, buf: &mut [u8]) -> hdf5::Result<()> {
     // SAFETY: `offset` has one entry per axis of `ds` (it came from the chunk's own
     // record) and `buf` is as long as the stored chunk (its recorded size).
-    let code = hdf5::sync::sync(|| unsafe {
-        hdf5_sys::h5d::H5Dread_chunk(
-            ds.id(),
-            hdf5_sys::h5p::H5P_DEFAULT,
-            offset.as_ptr(),
-            mask,
-            buf.as_mut_ptr().cast(),
-        )
-    });
-    if code < 0 {
-        return Err(format!("cannot read the stored chunk at {offset:?}").into());
+    hdf5::sync::sync(|| {
+        let code = unsafe {
+            hdf5_sys::h5d::H5Dread_chunk(
+                ds.id(),
+                hdf5_sys::h5p::H5P_DEFAULT,
+                offset.as_ptr(),
+                mask,
+                buf.as_mut_ptr().cast(),
+            )
+        };
+        checked(code, "read", offset)
+    })
+}
+
+/// `Ok` for a non-negative `code` of a raw chunk call, else HDF5's error stack (whose
+/// messages carry the `errno` of a storage fault, see [`crate::store::fault`]).
+fn checked(code: hdf5_sys::h5::herr_t, what: &str, offset: &[u64]) -> hdf5::Result<()> {
+    if code >= 0 {
+        return Ok(());
     }
-    Ok(())
+    Err(hdf5::Error::query().unwrap_or_else(|_| {
+        format!("cannot {what} the stored chunk at {offset:?}").into()
+    }))
 }
 
 /// Writes `bytes` as the stored chunk at `offset`, with filter mask `mask`.
 fn write_chunk(ds: &Dataset, offset: &[u64], mask: u32, bytes: &[u8]) -> hdf5::Result<()> {
-    // SAFETY: `offset` has one entry per axis of `ds` (a copy of a chunk's record of a
-    // dataset of the same shape) and HDF5 reads `bytes.len()` bytes from `bytes`.
-    let code = hdf5::sync::sync(|| unsafe {
-        hdf5_sys::h5d::H5Dwrite_chunk(
-            ds.id(),
-            hdf5_sys::h5p::H5P_DEFAULT,
-            mask,
-            offset.as_ptr(),
-            bytes.len(),
-            bytes.as_ptr().cast(),
-        )
-    });
-    if code < 0 {
-        return Err(format!("cannot write the stored chunk at {offset:?}").into());
-    }
-    Ok(())
+    // SAFETY: `offset` has one entry per axis of `ds` (the callers build it from the
+    // dataset's rank, or copy a chunk's record of a dataset of the same shape) and HDF5
+    // reads `bytes.len()` bytes from `bytes`.
+    hdf5::sync::sync(|| {
+        let code = unsafe {
+            hdf5_sys::h5d::H5Dwrite_chunk(
+                ds.id(),
+                hdf5_sys::h5p::H5P_DEFAULT,
+                mask,
+                offset.as_ptr(),
+                bytes.len(),
+                bytes.as_ptr().cast(),
+            )
+        };
+        checked(code, "write", offset)
+    })
 }
 
 /// Writes one H5MD 1.1 file: the static structure at creation, then frames and tables.
@@ -451,7 +561,7 @@ impl H5mdWriter {
             frames: 0,
             last: None,
             poisoned: false,
-            scratch: Scratch::default(),
+            scratch: Scratch::new(meta.deflate_level),
         })
     }
 
@@ -583,27 +693,27 @@ impl H5mdWriter {
         let s = &mut self.scratch;
         for (g, data) in self.groups.iter().zip(&frame.groups) {
             let ids = &data.id[..];
-            let sel = g.id.begin_row(row, frame.step, frame.time)?;
-            g.id.value.write_slice(ids, sel)?;
+            g.id.begin_row(row, frame.step, frame.time)?;
+            g.id.put_row(row, ids, -1, &mut s.encoder)?;
             for (elem, values) in [(&g.position, &data.position), (&g.velocity, &data.velocity)] {
-                let sel = elem.begin_row(row, frame.step, frame.time)?;
+                elem.begin_row(row, frame.step, frame.time)?;
                 match self.precision {
                     Precision::F64 => {
                         masked_into(&mut s.vec64, values, ids, |v| v, [f64::NAN; 2]);
-                        elem.value.write_slice::<_, f64, _, _>(&s.vec64[..], sel)?;
+                        elem.put_row(row, s.vec64.as_flattened(), f64::NAN, &mut s.encoder)?;
                     }
                     Precision::F32 => {
                         #[allow(clippy::cast_possible_truncation)] // rounding to f32 is the point
                         let narrow = |v: [f64; 2]| [v[0] as f32, v[1] as f32];
                         masked_into(&mut s.vec32, values, ids, narrow, [f32::NAN; 2]);
-                        elem.value.write_slice::<_, f32, _, _>(&s.vec32[..], sel)?;
+                        elem.put_row(row, s.vec32.as_flattened(), f32::NAN, &mut s.encoder)?;
                     }
                 }
             }
             for (elem, values) in g.extra.iter().zip(&data.extra) {
-                let sel = elem.begin_row(row, frame.step, frame.time)?;
+                elem.begin_row(row, frame.step, frame.time)?;
                 masked_into(&mut s.scalar, values, ids, |v| v, f64::NAN);
-                elem.value.write_slice(&s.scalar[..], sel)?;
+                elem.put_row(row, &s.scalar, f64::NAN, &mut s.encoder)?;
             }
         }
         if self.flush_each_frame {
@@ -922,13 +1032,32 @@ impl Element {
         })
     }
 
-    /// Grows the element by row `row`, writes its step and time, and returns the selection
-    /// of that row in `value`, for the caller to write the data into.
-    fn begin_row(&self, row: usize, step: i64, time: f64) -> R<Selection> {
-        self.grow(row, &[step], &[time])?;
-        let mut sel = vec![SliceOrIndex::Index(row)];
-        sel.extend(self.tail.iter().map(|_| SliceOrIndex::from(..)));
-        Ok(Selection::from(Hyperslab::from(sel)))
+    /// Grows the element by row `row` and writes its step and time, for the caller to
+    /// write the row's values ([`Element::put_row`]).
+    fn begin_row(&self, row: usize, step: i64, time: f64) -> R<()> {
+        self.grow(row, &[step], &[time])
+    }
+
+    /// Stores row `row` of `value` (grown beforehand) from `values`, the row's numbers in
+    /// order, chunk by chunk: each encoded by `encoder` and written whole, the last one
+    /// padded with `fill` where it passes the last slot.
+    fn put_row<T: LeBytes<N>, const N: usize>(
+        &self,
+        row: usize,
+        values: &[T],
+        fill: T,
+        encoder: &mut ChunkEncoder,
+    ) -> R<()> {
+        let per_slot: usize = self.tail[1..].iter().product();
+        let chunk_slots = self.tail[0].clamp(1, CHUNK_SLOTS);
+        let mut offset = vec![0u64; self.tail.len() + 1];
+        offset[0] = row as u64;
+        for (j, part) in values.chunks(chunk_slots * per_slot).enumerate() {
+            offset[1] = (j * chunk_slots) as u64;
+            let bytes = encoder.encode(part, fill, chunk_slots * per_slot)?;
+            write_chunk(&self.value, &offset, 0, bytes)?;
+        }
+        Ok(())
     }
 
     /// Grows the element to hold rows `row..row + steps.len()` and writes their steps
