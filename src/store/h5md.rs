@@ -441,9 +441,8 @@ fn checked(code: hdf5_sys::h5::herr_t, what: &str, offset: &[u64]) -> hdf5::Resu
     if code >= 0 {
         return Ok(());
     }
-    Err(hdf5::Error::query().unwrap_or_else(|_| {
-        format!("cannot {what} the stored chunk at {offset:?}").into()
-    }))
+    Err(hdf5::Error::query()
+        .unwrap_or_else(|_| format!("cannot {what} the stored chunk at {offset:?}").into()))
 }
 
 /// Writes `bytes` as the stored chunk at `offset`, with filter mask `mask`.
