@@ -195,9 +195,9 @@ pub struct Loaded<T> {
 
 /// A directory of checkpoints for one job.
 ///
-/// A handle keeps the buffer of its last write for the next one (clones share it): a
-/// checkpoint of a 512 000-grain jet is 65 MB, and a buffer made anew each time costs its
-/// page faults again.
+/// A handle keeps the buffer of its last write for the next one (clones share it), so that
+/// a job's checkpoints do not fault in a new buffer each time (4.1 MB for a 512 000-grain
+/// jet, whose state is 65 MB before compression).
 #[derive(Clone, Debug)]
 pub struct CheckpointDir {
     dir: PathBuf,
