@@ -156,10 +156,13 @@ fn a_refused_campaign_creates_nothing() {
 fn plan_estimates_the_wall_time_of_jobs_run_at_once() {
     use granjet::engine::cost::{human, makespan, JobCost};
     let dir = tempfile::tempdir().unwrap();
-    // Three jobs of 150 000 grains (estimated, not run), two of them frictional.
+    // Three jobs of 520 000 grains (estimated, not run), two of them frictional.
     let c = dir.path().join("big.toml");
     let text = CAMPAIGN
-        .replace("grains = 250\nr_jet = 4.0", "grains = 150000\nr_jet = 60.0")
+        .replace(
+            "grains = 250\nr_jet = 4.0",
+            "grains = 520000\nr_jet = 130.0",
+        )
         .replace("seeds = [1, 2]", "seeds = [1]")
         .replace("mu_p = [0.0, 0.4]", "mu_p = [0.0, 0.4, 0.8]")
         .replace("default_for = [0.0, 0.4]", "default_for = [0.0, 0.4, 0.8]");
@@ -203,8 +206,8 @@ fn plan_estimates_the_wall_time_of_jobs_run_at_once() {
         )),
         "{out}"
     );
-    // Two threads: every job is above 128k grains, 1.11x.
-    let threaded = makespan(costs.iter().map(|k| k.seconds() / 1.11), 2);
+    // Two threads: every job is above 512k grains, 1.03x.
+    let threaded = makespan(costs.iter().map(|k| k.seconds() / 1.03), 2);
     let out = plan(&["--jobs", "2", "--threads", "2"]);
     assert!(
         out.contains(&format!("{} of wall time on 4 cores", human(threaded))),

@@ -67,10 +67,12 @@ pub fn run(a: PlanArgs) -> granjet::error::Result<()> {
     );
     if threads > 1 {
         let sped = costs.iter().filter(|k| k.speedup(threads) > 1.0).count();
+        let (grains, speedup) = cost::THREAD_SPEEDUPS[0];
         line += &format!(
-            "; threads speed up {sped} of the {} jobs, those of at least 128k grains (1.11x) and 512k \
-             (1.36x): the two-thread speed-ups measured, more threads counted as two",
-            costs.len()
+            "; threads speed up {sped} of the {} jobs, those of at least {}k grains, by {speedup}x: \
+             the speed-up measured on a whole job of that size on two threads (more count as two)",
+            costs.len(),
+            grains / 1000
         );
     }
     println!("{line}");

@@ -12,13 +12,15 @@ pub const GRAIN_STEPS_PER_SECOND_FRICTIONLESS: f64 = 1.9e8;
 /// rotation cost about 80 % more.
 pub const GRAIN_STEPS_PER_SECOND_FRICTIONAL: f64 = 1.06e8;
 
-/// Two-thread speed-ups of whole jets measured by the scaling bench
-/// (`results/bench/scaling.md`, README, Performance), by grains at the start:
-/// 1.11× at 128 265 grains and 1.36× at 512 529. A job takes the speed-up of
-/// the largest measured size it reaches, and none below 128 000 grains (a
-/// jet of 8 000 grains keeps fewer than the 5 000 active grains the threads
-/// start at). More than two threads were not measured: they count as two.
-pub const THREAD_SPEEDUPS: [(usize, f64); 2] = [(128_000, 1.11), (512_000, 1.36)];
+/// Two-thread speed-ups of whole jobs, by grains at the start, as measured:
+/// 1.03× for the 512 529-grain job `campaigns/jobs/wide.toml`
+/// (`benches/threads_job.sh`, `results/bench/threads_job.md`: frames,
+/// telemetry, checkpoints and the in-job measurement as a job runs them). A
+/// job takes the speed-up of the largest measured size it reaches, and none
+/// below it: the DEM core alone gains 1.11× at 128 000 grains and 1.36× at
+/// 512 000 (the scaling bench), and a whole job less than its DEM core. More
+/// than two threads were not measured: they count as two.
+pub const THREAD_SPEEDUPS: [(usize, f64); 1] = [(512_000, 1.03)];
 
 /// The size of a job.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -141,11 +143,11 @@ mod tests {
             frictional: false,
         };
         assert_eq!(job(8067).speedup(2), 1.0);
-        assert_eq!(job(127_999).speedup(2), 1.0);
-        assert_eq!(job(128_265).speedup(2), 1.11);
-        assert_eq!(job(600_000).speedup(4), 1.36);
+        assert_eq!(job(511_999).speedup(2), 1.0);
+        assert_eq!(job(512_529).speedup(2), 1.03);
+        assert_eq!(job(600_000).speedup(4), 1.03);
         assert_eq!(job(600_000).speedup(1), 1.0);
         let j = job(512_529);
-        assert!((j.seconds_on(2) * 1.36 - j.seconds()).abs() < 1e-9 * j.seconds());
+        assert!((j.seconds_on(2) * 1.03 - j.seconds()).abs() < 1e-9 * j.seconds());
     }
 }
