@@ -67,7 +67,7 @@ pub fn run(a: PlanArgs) -> granjet::error::Result<()> {
     );
     if threads > 1 {
         let sped = costs.iter().filter(|k| k.speedup(threads) > 1.0).count();
-        let (grains, speedup) = cost::THREAD_SPEEDUPS[0];
+        let (grains, speedup) = cost::THREAD_SPEEDUP;
         line += &format!(
             "; threads speed up {sped} of the {} jobs, those of at least {}k grains, by {speedup}x: \
              the speed-up measured on a whole job of that size on two threads (more count as two)",

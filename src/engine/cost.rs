@@ -12,15 +12,15 @@ pub const GRAIN_STEPS_PER_SECOND_FRICTIONLESS: f64 = 1.9e8;
 /// rotation cost about 80 % more.
 pub const GRAIN_STEPS_PER_SECOND_FRICTIONAL: f64 = 1.06e8;
 
-/// Two-thread speed-ups of whole jobs, by grains at the start, as measured:
-/// 1.03× for the 512 529-grain job `campaigns/jobs/wide.toml`
-/// (`benches/threads_job.sh`, `results/bench/threads_job.md`: frames,
-/// telemetry, checkpoints and the in-job measurement as a job runs them). A
-/// job takes the speed-up of the largest measured size it reaches, and none
-/// below it: the DEM core alone gains 1.11× at 128 000 grains and 1.36× at
-/// 512 000 (the scaling bench), and a whole job less than its DEM core. More
-/// than two threads were not measured: they count as two.
-pub const THREAD_SPEEDUPS: [(usize, f64); 1] = [(512_000, 1.03)];
+/// The two-thread speed-up of a whole job, and the grains at the start from
+/// which it applies, as measured: 1.03× for the 512 529-grain job
+/// `campaigns/jobs/wide.toml` (`benches/threads_job.sh`,
+/// `results/bench/threads_job.md`: frames, telemetry, checkpoints and the
+/// in-job measurement as a job runs them). Smaller jobs get none: the DEM
+/// core alone gains 1.11× at 128 000 grains and 1.36× at 512 000 (the
+/// scaling bench), and a whole job less than its DEM core. More than two
+/// threads were not measured: they count as two.
+pub const THREAD_SPEEDUP: (usize, f64) = (512_000, 1.03);
 
 /// The size of a job.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -73,16 +73,14 @@ impl JobCost {
     }
 
     /// The speed-up of `threads` threads (a core each) over one
-    /// ([`THREAD_SPEEDUPS`]).
+    /// ([`THREAD_SPEEDUP`]).
     pub fn speedup(&self, threads: usize) -> f64 {
-        if threads < 2 {
-            return 1.0;
+        let (grains, speedup) = THREAD_SPEEDUP;
+        if threads >= 2 && self.grains >= grains {
+            speedup
+        } else {
+            1.0
         }
-        THREAD_SPEEDUPS
-            .iter()
-            .rev()
-            .find(|&&(grains, _)| self.grains >= grains)
-            .map_or(1.0, |&(_, s)| s)
     }
 
     /// Estimated wall seconds on `threads` threads, a core each.

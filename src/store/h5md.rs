@@ -692,10 +692,10 @@ impl H5mdWriter {
         let s = &mut self.scratch;
         for (g, data) in self.groups.iter().zip(&frame.groups) {
             let ids = &data.id[..];
-            g.id.begin_row(row, frame.step, frame.time)?;
+            g.id.grow(row, &[frame.step], &[frame.time])?;
             g.id.put_row(row, ids, -1, &mut s.encoder)?;
             for (elem, values) in [(&g.position, &data.position), (&g.velocity, &data.velocity)] {
-                elem.begin_row(row, frame.step, frame.time)?;
+                elem.grow(row, &[frame.step], &[frame.time])?;
                 match self.precision {
                     Precision::F64 => {
                         masked_into(&mut s.vec64, values, ids, |v| v, [f64::NAN; 2]);
@@ -710,7 +710,7 @@ impl H5mdWriter {
                 }
             }
             for (elem, values) in g.extra.iter().zip(&data.extra) {
-                elem.begin_row(row, frame.step, frame.time)?;
+                elem.grow(row, &[frame.step], &[frame.time])?;
                 masked_into(&mut s.scalar, values, ids, |v| v, f64::NAN);
                 elem.put_row(row, &s.scalar, f64::NAN, &mut s.encoder)?;
             }
@@ -1031,13 +1031,7 @@ impl Element {
         })
     }
 
-    /// Grows the element by row `row` and writes its step and time, for the caller to
-    /// write the row's values ([`Element::put_row`]).
-    fn begin_row(&self, row: usize, step: i64, time: f64) -> R<()> {
-        self.grow(row, &[step], &[time])
-    }
-
-    /// Stores row `row` of `value` (grown beforehand) from `values`, the row's numbers in
+    /// Stores row `row` of `value` (grown beforehand, [`Element::grow`]) from `values`, the row's numbers in
     /// order, chunk by chunk: each encoded by `encoder` and written whole, the last one
     /// padded with `fill` where it passes the last slot.
     fn put_row<T: LeBytes<N>, const N: usize>(
