@@ -661,7 +661,7 @@ fn measure_dump(
         let contacts = sys.contact_forces();
         contacts_total += contacts.len();
         m.next = k as u64;
-        m.sample(&sys.grains, &contacts);
+        m.sample(&sys.grains, &contacts, 0);
         Ok(())
     })?;
     let samples = m.whole().samples;

@@ -3,6 +3,7 @@
 
 mod common;
 
+use granjet::measure::{sample_sums, Accumulators};
 use granjet::scene::build::Scene;
 use granjet::scene::job::JobSpec;
 
@@ -109,6 +110,47 @@ fn cruising_shortcut_equals_doing_all_the_work() {
             "{scheme}: the block emptied too soon"
         );
     }
+}
+
+#[test]
+fn measuring_passes_over_the_cruising_block_with_the_same_sums() {
+    // A sample visits, of the cruising block (which has no contacts), only
+    // the grains whose x may put them in a mesh: the sums must be the bits
+    // of visiting every grain, before the impact and through it, while the
+    // block's front is inside the meshes.
+    let text = "seed = 3\n[scene.jet]\nphi0 = 0.9\ngrains = 600\nr_jet = 5.0\n\
+                [material]\ntc = 0.1\ne = 0.75\n[measure]\nwindow = [0.0, 70.0]\n";
+    let dir = tempfile::tempdir().unwrap();
+    let job = dir.path().join("j.toml");
+    std::fs::write(&job, text).unwrap();
+    let spec = JobSpec::load(&job).unwrap();
+    let mut sys = Scene::build(&spec, &job).unwrap().system;
+    let mut passing = spec.measurement().expect("a jet scene is measured");
+    let reach = 4.0 * passing.geometry.dx;
+    let mut full = Accumulators::default();
+    let (mut passed, mut visited) = (0, 0);
+    for _ in 0..40 {
+        sys.run(250);
+        let contacts = sys.contact_forces();
+        let block = sys.nlist.cruising();
+        let x = |k: usize| sys.grains.pos[k].x;
+        passed += (0..block).filter(|&k| x(k) > reach).count();
+        visited += (0..block).filter(|&k| x(k) > 0.0 && x(k) <= reach).count();
+        full = full.merged(&sample_sums(&passing.geometry, &sys.grains, &contacts));
+        passing.sample(&sys.grains, &contacts, block);
+        assert_eq!(
+            format!("{:?}", passing.whole()),
+            format!("{full:?}"),
+            "step {}",
+            sys.step
+        );
+    }
+    let contacts: u64 = full.main.iter().map(|m| m.contacts).sum();
+    assert!(contacts > 100, "the jet must be on the target");
+    assert!(
+        passed > 1000 && visited > 100,
+        "block grains passed over {passed}, visited {visited}"
+    );
 }
 
 #[test]

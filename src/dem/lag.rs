@@ -9,7 +9,7 @@
 //! owing. The rest is made at the end of each run of steps
 //! ([`Lag::catch_up`]), before anything else reads the positions.
 
-use crate::math::V2;
+use crate::math::{Real, V2};
 
 /// Moves owed by the block's entries: `0..front` owe `count + extra` times
 /// `dx`, `front..` owe `count` times. `extra == 0` implies `front == 0`.
@@ -100,11 +100,11 @@ impl Lag {
         } else {
             self.count
         };
-        let mut p = block[k];
-        for _ in 0..owed {
-            p += self.dx;
-        }
-        p
+        let p = block[k];
+        V2::new(
+            repeated_sum(p.x, self.dx.x, owed),
+            repeated_sum(p.y, self.dx.y, owed),
+        )
     }
 }
 
@@ -124,36 +124,183 @@ fn owe(block: &mut [V2], dx: V2, count: u32, threads: usize) {
     }
 }
 
-/// [`owe`] on this thread. Thirty-two grains at a time, then eight, then
-/// one: each addition waits for the one before it on the same grain, so a
-/// run of grains keeps that many chains in flight (with AVX-512, eight
-/// registers of four grains, which covers the adder's latency), and the
-/// positions are read and written once.
+/// [`owe`] on this thread, one coordinate at a time.
 fn owe_serial(block: &mut [V2], dx: V2, count: u32) {
-    let mut wide = block.chunks_exact_mut(32);
-    for c in &mut wide {
-        owe_run::<32>(c, dx, count);
+    owe_coordinate(block, |p| &mut p.x, dx.x, count);
+    owe_coordinate(block, |p| &mut p.y, dx.y, count);
+}
+
+/// Grains per run that [`owe_coordinate`] moves with one addition each.
+const RUN: usize = 16;
+
+/// `count` times `v += d` for the coordinate `at` of every grain of `block`.
+///
+/// The block is ordered along its velocity, so the grains of a short run
+/// are close together and mostly share the binade of their coordinate.
+/// When every one of them lies where the `count` additions stay in that
+/// binade ([`Ulps::window`]), all of them are one addition of the whole
+/// move, which is exact there; otherwise each grain takes
+/// [`repeated_sum`]. Adding ±0 changes a coordinate at most once (−0 to +0).
+fn owe_coordinate(block: &mut [V2], at: impl Fn(&mut V2) -> &mut Real, d: Real, count: u32) {
+    if d == 0.0 {
+        block.iter_mut().for_each(|p| *at(p) += d);
+        return;
     }
-    let mut narrow = wide.into_remainder().chunks_exact_mut(8);
-    for c in &mut narrow {
-        owe_run::<8>(c, dx, count);
-    }
-    for p in narrow.into_remainder() {
-        for _ in 0..count {
-            *p += dx;
+    for run in block.chunks_mut(RUN) {
+        let first = *at(&mut run[0]);
+        let window = Ulps::of(first, d).and_then(|u| u.window(count));
+        match window {
+            Some((lo, hi, shift))
+                if run
+                    .iter_mut()
+                    .fold(true, |ok, p| ok & (*at(p) >= lo) & (*at(p) <= hi)) =>
+            {
+                run.iter_mut().for_each(|p| *at(p) += shift);
+            }
+            _ => run.iter_mut().for_each(|p| {
+                let v = at(p);
+                *v = repeated_sum(*v, d, count);
+            }),
         }
     }
 }
 
-/// [`owe_serial`] on a run of exactly `N` grains, held in registers.
-fn owe_run<const N: usize>(run: &mut [V2], dx: V2, count: u32) {
-    let mut q: [V2; N] = (*run).try_into().unwrap();
-    for _ in 0..count {
-        for p in &mut q {
-            *p += dx;
+/// Mantissas of the binade `[2^52, 2^53)` (in its own ulps) that
+/// [`Ulps`] lets a step land on: one short of each end, so that the exact
+/// sum before rounding, within half an ulp of the landing, is inside the
+/// binade, where the doubles are the whole ulps and nothing finer.
+const LANDING: std::ops::RangeInclusive<i64> = (1 << 52) + 1..=(1 << 53) - 1;
+
+/// A coordinate and its step `d` in the ulps of the coordinate's binade.
+///
+/// Inside one binade of magnitudes `[2^e, 2^(e+1))` every double is a whole
+/// number of its ulp `u = 2^(e−52)`. While the exact sum `v + d` stays in
+/// the binade, the rounded sum is `v + k u` with `k` the whole number of
+/// ulps nearest to `d/u`: the same `k` for every step, so `n` steps are the
+/// one exact addition of `n k u`. A step of exactly half an ulp past a
+/// whole number is a tie, whose rounding depends on the last bit of `v`:
+/// there is no such `k`.
+#[derive(Clone, Copy, Debug)]
+struct Ulps {
+    /// `v < 0`: the magnitudes are mirrored (rounding to nearest is symmetric).
+    negative: bool,
+    /// Biased exponent of `|v|`.
+    exponent: u64,
+    /// `|v| = mantissa · u`, `2^52 ≤ mantissa < 2^53`.
+    mantissa: i64,
+    /// The step in ulps, towards larger magnitudes when positive.
+    k: i64,
+}
+
+impl Ulps {
+    /// `None` for a `v` that is zero, subnormal or not finite, for a `d`
+    /// that is not finite, is a tie, or crosses more than 2^10 binades'
+    /// worth of ulps, and for exponents where `n k u` could be subnormal.
+    fn of(v: Real, d: Real) -> Option<Ulps> {
+        const MANT: u64 = (1 << 52) - 1;
+        if !v.is_normal() || !d.is_finite() {
+            return None;
+        }
+        let bits = v.abs().to_bits();
+        let exponent = bits >> 52;
+        if exponent < 64 {
+            return None;
+        }
+        let mantissa = ((bits & MANT) | (1 << 52)) as i64;
+        let dbits = d.abs().to_bits();
+        let (dm, de) = match dbits >> 52 {
+            0 => (dbits & MANT, 1),
+            e => ((dbits & MANT) | (1 << 52), e),
+        };
+        // |d| = dm · 2^(de − 1075) = dm · 2^(de − exponent) ulps.
+        let shift = exponent as i64 - de as i64;
+        let k = if shift <= 0 {
+            if shift < -10 {
+                return None;
+            }
+            (dm << -shift) as i64
+        } else if shift >= 55 {
+            0 // |d| < u/4
+        } else {
+            let (whole, rest, half) = (dm >> shift, dm & ((1 << shift) - 1), 1 << (shift - 1));
+            if rest == half {
+                return None;
+            }
+            (whole + u64::from(rest > half)) as i64
+        };
+        let negative = v < 0.0;
+        let outwards = (d > 0.0) != negative;
+        Some(Ulps {
+            negative,
+            exponent,
+            mantissa,
+            k: if outwards { k } else { -k },
+        })
+    }
+
+    /// The value of the mantissa `m` in this binade, with the sign of `v`.
+    fn value(&self, m: i64) -> Real {
+        let v = Real::from_bits((self.exponent << 52) | (m as u64 & ((1 << 52) - 1)));
+        if self.negative {
+            -v
+        } else {
+            v
         }
     }
-    run.copy_from_slice(&q);
+
+    /// Steps, at most `n`, that land inside [`LANDING`] from here.
+    fn steps(&self, n: u32) -> u32 {
+        let room = match self.k.signum() {
+            1 => (LANDING.end() - self.mantissa) / self.k,
+            -1 => (self.mantissa - LANDING.start()) / -self.k,
+            _ if LANDING.contains(&self.mantissa) => i64::MAX,
+            _ => 0,
+        };
+        room.clamp(0, i64::from(n)) as u32
+    }
+
+    /// The values `[lo, hi]` of this binade (the sign of `v`'s) from which
+    /// all `n` steps land inside [`LANDING`], and the move `n k u` they
+    /// make, exact there: `None` when there are none.
+    fn window(&self, n: u32) -> Option<(Real, Real, Real)> {
+        let total = i64::from(n).checked_mul(self.k)?;
+        let (lo, hi) = if total >= 0 {
+            (1 << 52, LANDING.end().checked_sub(total)?)
+        } else {
+            (LANDING.start().checked_sub(total)?, (1 << 53) - 1)
+        };
+        if lo > hi {
+            return None;
+        }
+        // `total` is below 2^53 here and u a power of two: exact.
+        let u = Real::from_bits((self.exponent - 52) << 52);
+        let shift = total as Real * u;
+        let shift = if self.negative { -shift } else { shift };
+        let (a, b) = (self.value(lo), self.value(hi));
+        Some((a.min(b), a.max(b), shift))
+    }
+}
+
+/// `n` times `v += d`, bit for bit, in a few operations per binade the
+/// sum crosses ([`Ulps`]); one addition at a time where that does not hold
+/// (near zero, at a tie, for subnormal or non-finite values).
+pub fn repeated_sum(mut v: Real, d: Real, mut n: u32) -> Real {
+    if d == 0.0 {
+        return if n == 0 { v } else { v + d };
+    }
+    while n > 0 {
+        match Ulps::of(v, d).map(|u| (u, u.steps(n))) {
+            Some((u, s)) if s > 0 => {
+                v = u.value(u.mantissa + i64::from(s) * u.k);
+                n -= s;
+            }
+            _ => {
+                v += d;
+                n -= 1;
+            }
+        }
+    }
+    v
 }
 
 #[cfg(test)]
@@ -213,5 +360,128 @@ mod tests {
         assert_eq!(lag.current_from(), Some(0));
         lag.catch_up(&mut block[..10], 1);
         assert_eq!(block, moved(&start, dx, &moves));
+    }
+
+    /// `n` times `v += d`, one addition at a time: what [`repeated_sum`] must equal.
+    fn one_by_one(v: Real, d: Real, n: u32) -> Real {
+        (0..n).fold(v, |v, _| v + d)
+    }
+
+    fn same_bits(v: Real, d: Real, n: u32) {
+        let (got, want) = (repeated_sum(v, d, n), one_by_one(v, d, n));
+        assert!(
+            got.to_bits() == want.to_bits(),
+            "{v:e} + {n} × {d:e}: {got:e} against {want:e} one by one"
+        );
+    }
+
+    #[test]
+    fn repeated_sums_are_the_bits_of_adding_one_at_a_time_at_the_edges() {
+        let ulp = |v: Real| (v.abs().next_up() - v.abs()).abs();
+        for &v in &[
+            1.0,
+            1.0f64.next_up(),
+            1.0f64.next_down(),
+            2.0f64.next_down(),
+            -1.0,
+            -2.0f64.next_down(),
+            1e3,
+            -7.5,
+            0.0,
+            -0.0,
+            Real::MIN_POSITIVE,
+            5e-324,
+            1e-300,
+            Real::MAX,
+            Real::INFINITY,
+            Real::NAN,
+        ] {
+            let u: Real = if v.is_finite() && v != 0.0 {
+                ulp(v)
+            } else {
+                1e-3
+            };
+            for &d in &[
+                0.0,
+                -0.0,
+                // Ties: half an ulp past a whole number of them.
+                0.5 * u,
+                -0.5 * u,
+                1.5 * u,
+                -2.5 * u,
+                // Just off a tie, a quarter and a third of an ulp, whole ulps.
+                (0.5 * u).next_up(),
+                (1.5 * u).next_down(),
+                0.25 * u,
+                -u / 3.0,
+                u,
+                -3.0 * u,
+                // Steps that cross a binade, zero, or many binades at once.
+                -0.002,
+                0.002,
+                -0.3,
+                1e-17,
+                -1e-17,
+                v.abs() * 0.75,
+                -v.abs() * 1.25,
+                1e300,
+                Real::NAN,
+            ] {
+                for n in [0, 1, 2, 3, 7, 250, 1000, 4097] {
+                    same_bits(v, d, n);
+                }
+            }
+        }
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(4000))]
+        /// Any finite coordinate, a step from far below its ulp to far
+        /// above it, either sign, up to a few thousand steps.
+        #[test]
+        fn repeated_sums_are_the_bits_of_adding_one_at_a_time(
+            mantissa in 1.0f64..2.0,
+            exponent in -30i32..30,
+            negative: bool,
+            ratio in -60i32..8,
+            step in -2.0f64..2.0,
+            n in 0u32..3000,
+        ) {
+            let v = mantissa * (2.0f64).powi(exponent) * if negative { -1.0 } else { 1.0 };
+            let d = step * (2.0f64).powi(exponent + ratio);
+            same_bits(v, d, n);
+        }
+    }
+
+    #[test]
+    fn a_block_owes_the_bits_of_moving_one_step_at_a_time() {
+        let mut rng = crate::dem::rng::Rng::new(3);
+        let mut unit = || rng.next_u64() as Real / u64::MAX as Real;
+        // A block along its velocity that straddles binades of x (…, 8, 16,
+        // 32) and both signs of y, with a few grains at ±0 and near zero.
+        let mut block: Vec<V2> = (0..3000)
+            .map(|k| V2::new(40.0 - k as Real * 0.0123, 6.0 * (unit() - 0.5)))
+            .collect();
+        block[17].y = 0.0;
+        block[18].y = -0.0;
+        block[2999].x = 1e-3;
+        for dx in [
+            V2::new(-0.002, 0.0),
+            V2::new(-0.002, 1e-4),
+            V2::new(0.0015, -0.0),
+            V2::new(-0.25, 0.5),
+        ] {
+            for count in [1, 250, 5000] {
+                for threads in [1, 2] {
+                    let mut got = block.clone();
+                    owe(&mut got, dx, count, threads);
+                    let want = moved(&block, dx, &vec![count; block.len()]);
+                    let bits = |b: &[V2]| -> Vec<(u64, u64)> {
+                        b.iter().map(|p| (p.x.to_bits(), p.y.to_bits())).collect()
+                    };
+                    assert_eq!(bits(&got), bits(&want), "dx {dx:?}, {count} moves");
+                }
+            }
+        }
     }
 }

@@ -623,7 +623,7 @@ fn run_job_dir(spec: &JobSpec, scene: &Scene, ctx: &RunContext) -> Result<Outcom
             if m.next_time() <= spec.run.t_end && m.next_step(sys.t0, sys_dt) == sys.step {
                 let c0 = thread_cpu();
                 let contacts = sys.contact_forces();
-                let p = m.sample(&sys.grains, &contacts);
+                let p = m.sample(&sys.grains, &contacts, sys.nlist.cruising());
                 measure_cpu += thread_cpu() - c0;
                 if p.n > 0 {
                     tel.tg_center(&TgMsg {

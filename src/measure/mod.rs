@@ -459,10 +459,19 @@ impl Measurement {
 
     /// Take the sample due now (at [`Self::next_time`]): the centre mesh's `Tg` always,
     /// the sums inside the window. Returns the `Tg` point recorded.
-    pub fn sample(&mut self, grains: &Grains, contacts: &[PairForce]) -> TgPoint {
+    ///
+    /// The grains `0..contactless` are in no pair of `contacts` (the
+    /// cruising block, [`crate::dem::neighbor::NeighborList::cruising`]),
+    /// which lets the sample pass over them quickly ([`sample_sums_from`]).
+    pub fn sample(
+        &mut self,
+        grains: &Grains,
+        contacts: &[PairForce],
+        contactless: usize,
+    ) -> TgPoint {
         let t = self.next_time();
         self.next += 1;
-        let s = sample_sums(&self.geometry, grains, contacts);
+        let s = sample_sums_from(&self.geometry, grains, contacts, contactless);
         let c = &s.main[CENTER_MESH];
         let point = TgPoint {
             t,
@@ -484,22 +493,49 @@ impl Measurement {
 
 /// The sums of one sample of `grains` with the touching pairs `contacts`.
 pub fn sample_sums(geo: &MeshGeometry, grains: &Grains, contacts: &[PairForce]) -> Accumulators {
+    sample_sums_from(geo, grains, contacts, 0)
+}
+
+/// [`sample_sums`] when the grains `0..contactless` are in no pair of
+/// `contacts`: of those, only the ones whose `x` may put them in a mesh
+/// are visited, and the per-grain tables cover just them and the grains
+/// after. The sums are the same bits: a grain outside `(0, 4Δx]` adds to
+/// no sum, and the grains visited are summed in the same order.
+pub fn sample_sums_from(
+    geo: &MeshGeometry,
+    grains: &Grains,
+    contacts: &[PairForce],
+    contactless: usize,
+) -> Accumulators {
     let g = grains;
     let mut acc = Accumulators {
         samples: 1,
         ..Accumulators::default()
     };
-    let mesh: Vec<Option<usize>> = (0..g.len())
+    let reach = (LAYERS + 1) as Real * geo.dx;
+    let front: Vec<usize> = (0..contactless)
+        .filter(|&k| g.pos[k].x > 0.0 && g.pos[k].x <= reach)
+        .collect();
+    // Each grain visited and its mesh: `front`, then `contactless..`, whose
+    // grain `k` is the entry `entry(k)`.
+    let mesh: Vec<(usize, Option<usize>)> = front
+        .iter()
+        .copied()
+        .chain(contactless..g.len())
         .map(|k| {
             if g.kind[k] != Kind::Jet {
-                return None;
+                return (k, None);
             }
             let p = g.pos[k];
-            Some(geo.layer(p.x)? * BINS + geo.bin(p.y)?)
+            (k, (|| Some(geo.layer(p.x)? * BINS + geo.bin(p.y)?))())
         })
         .collect();
+    let entry = |k: usize| {
+        assert!(k >= contactless, "a contact of a grain said to have none");
+        front.len() + k - contactless
+    };
     // First pass: counts, mass, momentum, area.
-    for (k, &mk) in mesh.iter().enumerate() {
+    for &(k, mk) in &mesh {
         if g.kind[k] != Kind::Jet {
             continue;
         }
@@ -535,8 +571,8 @@ pub fn sample_sums(geo: &MeshGeometry, grains: &Grains, contacts: &[PairForce]) 
             }
         })
         .collect();
-    for (k, m) in mesh.iter().enumerate() {
-        if let Some(i) = *m {
+    for &(k, m) in &mesh {
+        if let Some(i) = m {
             let u = g.vel[k] - means[i];
             let m = g.mass[k];
             let s = &mut acc.main[i].muu;
@@ -546,16 +582,16 @@ pub fn sample_sums(geo: &MeshGeometry, grains: &Grains, contacts: &[PairForce]) 
         }
     }
     // Contacts: half of each virial and one contact end to each grain's mesh.
-    let mut touching = vec![0u32; g.len()];
+    let mut touching = vec![0u32; mesh.len()];
     for c in contacts {
         let (i, j) = (c.i as usize, c.j as usize);
         let r = g.pos[i] - g.pos[j];
         let f = c.force;
         // F^{ij} ⊗ r^{ij} = F^{ji} ⊗ r^{ji}: the same tensor for both grains.
         let w = [f.x * r.x, f.y * r.y, f.x * r.y, f.y * r.x];
-        for k in [i, j] {
-            touching[k] += 1;
-            if let Some(m) = mesh[k] {
+        for e in [entry(i), entry(j)] {
+            touching[e] += 1;
+            if let Some(m) = mesh[e].1 {
                 let s = &mut acc.main[m];
                 for (a, b) in s.virial.iter_mut().zip(w) {
                     *a += 0.5 * b;
@@ -564,8 +600,8 @@ pub fn sample_sums(geo: &MeshGeometry, grains: &Grains, contacts: &[PairForce]) 
             }
         }
     }
-    for (m, &t) in mesh.iter().zip(&touching) {
-        if let (Some(m), 0) = (*m, t) {
+    for (&(_, m), &t) in mesh.iter().zip(&touching) {
+        if let (Some(m), 0) = (m, t) {
             acc.main[m].isolated += 1;
         }
     }
