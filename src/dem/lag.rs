@@ -194,8 +194,9 @@ struct Ulps {
 
 impl Ulps {
     /// `None` for a `v` that is zero, subnormal or not finite, for a `d`
-    /// that is not finite, is a tie, or crosses more than 2^10 binades'
-    /// worth of ulps, and for exponents where `n k u` could be subnormal.
+    /// that is not finite, is a tie, or is 2^63 ulps or more (it leaves the
+    /// binade in one step), and for exponents where `n k u` could be
+    /// subnormal.
     fn of(v: Real, d: Real) -> Option<Ulps> {
         const MANT: u64 = (1 << 52) - 1;
         if !v.is_normal() || !d.is_finite() {
@@ -282,8 +283,12 @@ impl Ulps {
 }
 
 /// `n` times `v += d`, bit for bit, in a few operations per binade the
-/// sum crosses ([`Ulps`]); one addition at a time where that does not hold
-/// (near zero, at a tie, for subnormal or non-finite values).
+/// sum crosses: within one binade every double is a whole number of its
+/// ulp `u`, so while the sum stays in it each step rounds to the same whole
+/// number `k` of ulps, and the steps are the one exact addition of `n k u`.
+/// One addition at a time where that does not hold: a step of exactly half
+/// an ulp past a whole number (whose rounding depends on the last bit of
+/// `v`), near zero, for subnormal or non-finite values.
 pub fn repeated_sum(mut v: Real, d: Real, mut n: u32) -> Real {
     if d == 0.0 {
         return if n == 0 { v } else { v + d };
