@@ -264,11 +264,12 @@ impl Ulps {
     /// all `n` steps land inside [`LANDING`], and the move `n k u` they
     /// make, exact there: `None` when there are none.
     fn window(&self, n: u32) -> Option<(Real, Real, Real)> {
+        // The mantissas from which [`Ulps::steps`] takes all `n`.
         let total = i64::from(n).checked_mul(self.k)?;
-        let (lo, hi) = if total >= 0 {
-            (1 << 52, LANDING.end().checked_sub(total)?)
-        } else {
-            (LANDING.start().checked_sub(total)?, (1 << 53) - 1)
+        let (lo, hi) = match self.k.signum() {
+            1 => (1 << 52, LANDING.end().checked_sub(total)?),
+            -1 => (LANDING.start().checked_sub(total)?, (1 << 53) - 1),
+            _ => (*LANDING.start(), *LANDING.end()),
         };
         if lo > hi {
             return None;
@@ -487,6 +488,16 @@ mod tests {
                     assert_eq!(bits(&got), bits(&want), "dx {dx:?}, {count} moves");
                 }
             }
+        }
+        // A run of grains at a binade's lower edge whose move is under half
+        // an ulp inwards: below the edge the doubles are twice as fine, so
+        // the first step moves them although the move rounds to no ulp.
+        let edge = vec![V2::new(2.0, -4.0); 40];
+        let u = 2.0f64.next_up() - 2.0;
+        for dx in [V2::new(-0.3 * u, 0.6 * u), V2::new(0.3 * u, -0.3 * u)] {
+            let mut got = edge.clone();
+            owe(&mut got, dx, 5, 1);
+            assert_eq!(got, moved(&edge, dx, &[5; 40]), "dx {dx:?} at the edge");
         }
     }
 }

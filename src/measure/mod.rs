@@ -527,7 +527,10 @@ pub fn sample_sums_from(
                 return (k, None);
             }
             let p = g.pos[k];
-            (k, (|| Some(geo.layer(p.x)? * BINS + geo.bin(p.y)?))())
+            (
+                k,
+                geo.layer(p.x).zip(geo.bin(p.y)).map(|(l, b)| l * BINS + b),
+            )
         })
         .collect();
     let entry = |k: usize| {
