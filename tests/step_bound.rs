@@ -86,6 +86,10 @@ fn above_the_bound_a_job_completes_or_stops_healthily_and_writes_no_nan_or_inf()
             let failed = std::fs::read_to_string(out.join("FAILED")).unwrap();
             assert!(failed.contains("numerical health"), "{failed}");
             assert!(!out.join("DONE").exists());
+            // What it wrote before the failure is joined, for a look at what went wrong.
+            for p in ["frames.h5", "telemetry.mcap"] {
+                assert!(out.join(p).exists(), "dt/tc = {dt}: a failed job joins {p}");
+            }
             outcomes.push((dt, failed));
         }
         let scan = common::scan::scan_job_dir(&out).unwrap();

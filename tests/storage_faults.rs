@@ -521,6 +521,12 @@ wait $pid || true
             0,
             "so the job starts again from the beginning".to_string(),
         ),
+        // The segment an older granjet would have written (an HDF5 file): not joined.
+        (
+            "older",
+            0,
+            "so the job starts again from the beginning".to_string(),
+        ),
     ] {
         let results = format!("partial-{case}");
         let copy = Command::new("cp")
@@ -530,19 +536,27 @@ wait $pid || true
             .unwrap();
         assert!(copy.success());
         let seg = w.path(&format!(
-            "{results}/faults/jobs/{id}/segments/frames-{start:012}.h5"
+            "{results}/faults/jobs/{id}/segments/frames-{start:012}.chunks"
         ));
         let bytes = std::fs::read(&seg).unwrap();
-        if case == "truncated" {
-            std::fs::write(&seg, &bytes[..bytes.len() / 2]).unwrap();
-        } else {
-            std::fs::write(&seg, vec![0x5a; bytes.len()]).unwrap();
-        }
+        let name = match case {
+            "truncated" => {
+                std::fs::write(&seg, &bytes[..bytes.len() / 2]).unwrap();
+                format!("frames-{start:012}.chunks is damaged (")
+            }
+            "garbage" => {
+                std::fs::write(&seg, vec![0x5a; bytes.len()]).unwrap();
+                format!("frames-{start:012}.chunks is damaged (")
+            }
+            _ => {
+                std::fs::rename(&seg, seg.with_extension("h5")).unwrap();
+                format!("frames-{start:012}.h5 is of an older granjet")
+            }
+        };
         let o = w.granjet(&["run", "faults.toml", "--results", &results]);
         let err = String::from_utf8_lossy(&o.stderr).into_owned();
         assert!(o.status.success(), "{err}");
-        let name = seg.file_name().unwrap().to_string_lossy().into_owned();
-        assert!(err.contains(&format!("{name} is damaged")), "{case}: {err}");
+        assert!(err.contains(&name), "{case}: {err}");
         assert!(
             err.contains(&format!("the checkpoint at step {newest} needs it, {back}")),
             "{case}: {err}"

@@ -3,9 +3,10 @@
 //!
 //! Layout of a job directory:
 //! `job.toml` (the resolved job), `lock` (while running: host and pid),
-//! `checkpoints/ckpt-<step>.bin`, `segments/frames-<s>.h5` and
-//! `segments/telemetry-<s>.mcap` (the segment starting at step `s` holds what
-//! was produced after the checkpoint at step `s`), `log.txt` (wall-clock facts, not a product), and at
+//! `checkpoints/ckpt-<step>.bin`, `segments/frames-<s>.chunks` (the frames'
+//! encoded chunks, [`crate::store::segment`]) and `segments/telemetry-<s>.mcap`
+//! (the segment starting at step `s` holds what was produced after the
+//! checkpoint at step `s`), `log.txt` (wall-clock facts, not a product), and at
 //! the end `frames.h5`, `telemetry.mcap` and the completion marker `DONE`,
 //! written last, with the size and SHA-256 of both products. A failed job has
 //! `FAILED` with the reason instead.
@@ -22,7 +23,8 @@ use crate::scene::build::Scene;
 use crate::scene::job::JobSpec;
 use crate::store::checkpoint::{CheckpointDir, CheckpointError, Header, FORMAT_VERSION};
 use crate::store::fault::{Resume, StorageFailure};
-use crate::store::h5md::{read_frames, FileMeta, FrameSink, H5mdError, H5mdWriter};
+use crate::store::h5md::{FileMeta, FrameSink, H5mdError, H5mdWriter};
+use crate::store::segment;
 use crate::store::telemetry::{self, CheckpointMsg, EnergyMsg, GrainsMsg, TelemetryWriter, TgMsg};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
@@ -177,15 +179,17 @@ fn tel_at(op: &str) -> impl FnOnce(telemetry::TelemetryError) -> Error + '_ {
     }
 }
 
-/// An HDF5 error of `op`: a storage failure when it is one.
+/// A frame writer's error of `op`: a storage failure when it is one.
 fn h5_at(op: &str) -> impl FnOnce(H5mdError) -> Error + '_ {
     move |e| {
-        if let H5mdError::Hdf5 { path, source } = &e {
-            if let Some(f) = StorageFailure::of_hdf5(op, path, &source.to_string()) {
-                return storage(f);
+        let failure = match &e {
+            H5mdError::Hdf5 { path, source } => {
+                StorageFailure::of_hdf5(op, path, &source.to_string())
             }
-        }
-        Error::Frames(e)
+            H5mdError::Io { path, source } => StorageFailure::of_io(op, path, source),
+            _ => None,
+        };
+        failure.map_or(Error::Frames(e), storage)
     }
 }
 
@@ -344,7 +348,11 @@ pub fn log(dir: &Path, line: &str) {
 
 /// The segment of `kind` that starts at step `start`.
 fn segment(dir: &Path, kind: &str, start: u64) -> PathBuf {
-    let ext = if kind == "frames" { "h5" } else { "mcap" };
+    let ext = if kind == "frames" {
+        segment::EXTENSION
+    } else {
+        "mcap"
+    };
     dir.join("segments")
         .join(format!("{kind}-{start:012}.{ext}"))
 }
@@ -519,6 +527,9 @@ fn run_job_dir(spec: &JobSpec, scene: &Scene, ctx: &RunContext) -> Result<Outcom
     // The segments before the checkpoint must hold every frame up to it and
     // read back; if one does not, go back to a checkpoint before it.
     let layouts = layouts(scene);
+    // A segment holds the frames' chunks as `frames.h5` stores them (the precision and
+    // the deflate level of this metadata); `close` finishes and fsyncs it.
+    let seg_meta = file_meta(spec, scene);
     let fsteps = frame_steps(
         scene.system.t0,
         scene.system.dt,
@@ -526,7 +537,7 @@ fn run_job_dir(spec: &JobSpec, scene: &Scene, ctx: &RunContext) -> Result<Outcom
         scene.steps,
     );
     while st.checkpointed_at > 0 {
-        let Err((bad, why)) = check_segments(dir, &st, &fsteps, &layouts) else {
+        let Err((bad, why)) = check_segments(dir, &st, &fsteps, &seg_meta, &layouts) else {
             break;
         };
         let older = ck
@@ -562,16 +573,8 @@ fn run_job_dir(spec: &JobSpec, scene: &Scene, ctx: &RunContext) -> Result<Outcom
     let ck_every = ((spec.output.checkpoint_interval / sys_dt).round() as u64).max(1);
     let dissipative = st.system.material.eta_n > 0.0 || st.system.material.mu_p > 0.0;
 
-    // A segment is joined into `frames.h5` (which takes the parameters) once finished, and
-    // thrown away when the job dies before its next checkpoint: it needs neither the
-    // parameters nor a flush after every frame (`close` finishes and fsyncs it).
-    let seg_meta = FileMeta {
-        parameters: serde_json::Value::Null,
-        flush_each_frame: false,
-        ..file_meta(spec, scene)
-    };
     let open = |k: u64| -> Result<(FrameSink, TelemetryWriter)> {
-        let f = FrameSink::spawn(segment(dir, "frames", k), seg_meta.clone(), layouts.clone())
+        let f = segment::sink(segment(dir, "frames", k), seg_meta.clone(), layouts.clone())
             .map_err(h5_at("create the frames segment"))?;
         let t = TelemetryWriter::create(&segment(dir, "telemetry", k))
             .map_err(tel_at("create the telemetry segment"))?;
@@ -734,6 +737,17 @@ fn run_job_dir(spec: &JobSpec, scene: &Scene, ctx: &RunContext) -> Result<Outcom
             (dissipative && sys.step % check_every == 0).then(|| (sys.step, sys.energy()));
         let total = known_energy.as_ref().map(|(_, e)| e.total());
         if let Err(e) = health(spec, sys, total, st.e_ref) {
+            // What the job wrote up to here, joined into the products for a look at what
+            // went wrong; without `DONE`, and its segments and checkpoints stay.
+            let (sink, tel) = out.take().expect("segment open");
+            let joined = close(sink, tel, st.checkpointed_at)
+                .and_then(|()| join_products(dir, &st, scene, spec, &layouts, false));
+            if let Err(j) = joined {
+                warn(
+                    dir,
+                    &format!("the frames before the failure were not joined: {j}"),
+                );
+            }
             let _ = write_atomic(&dir.join("FAILED"), format!("{e}\n").as_bytes());
             return Err(e);
         }
@@ -755,12 +769,13 @@ fn run_job_dir(spec: &JobSpec, scene: &Scene, ctx: &RunContext) -> Result<Outcom
 
 /// Check the segments a resume from `st` builds on (those starting before
 /// its checkpoint): both kinds present for every start, the first at step 0,
-/// every file readable, and the frames exactly those due before the
+/// every file readable and whole, and the frames exactly those due before the
 /// checkpoint. On failure, the start of the first bad segment and what is wrong.
 fn check_segments(
     dir: &Path,
     st: &JobState,
     fsteps: &[u64],
+    meta: &FileMeta,
     layouts: &[crate::store::h5md::GroupLayout],
 ) -> std::result::Result<(), (u64, String)> {
     let before = |kind| -> Vec<(u64, PathBuf)> {
@@ -797,16 +812,27 @@ fn check_segments(
     let want = &fsteps[..(st.next_frame as usize).min(fsteps.len())];
     let mut i = 0;
     for ((k, f), (_, t)) in frames.iter().zip(&tel) {
-        let got = read_frames(f, layouts)
+        if f.extension().and_then(|e| e.to_str()) != Some(segment::EXTENSION) {
+            return Err((
+                *k,
+                format!(
+                    "segment {} is of an older granjet (frame segments were HDF5 files \
+                     before .{} files), which this one does not join",
+                    f.display(),
+                    segment::EXTENSION
+                ),
+            ));
+        }
+        let got = segment::read_steps(f, meta, layouts)
             .map_err(|e| (*k, format!("segment {} is damaged ({e})", f.display())))?;
-        for fr in got {
-            if want.get(i).map(|&s| s as i64) != Some(fr.step) {
+        for step in got {
+            if want.get(i).map(|&s| s as i64) != Some(step) {
                 return Err((
                     *k,
                     format!(
                         "segment {} holds a frame of step {} where step {} was due",
                         f.display(),
-                        fr.step,
+                        step,
                         want.get(i).map_or("none".into(), |s| s.to_string())
                     ),
                 ));
@@ -875,9 +901,8 @@ fn telemetry_at(sys: &System, e: &Energy, e_ref: f64, tel: &mut TelemetryWriter)
     .map_err(tel_at("write the telemetry segment"))
 }
 
-/// Join the segments into `frames.h5` and `telemetry.mcap` (each written to a
-/// temp file, fsynced and renamed), then write `DONE` with the size and SHA-256
-/// of each, and remove the segments.
+/// Join the segments into `frames.h5` and `telemetry.mcap` (see [`join_products`]), then
+/// write `DONE` with the size and SHA-256 of each, and remove the segments.
 fn finish_products(
     dir: &Path,
     id: &str,
@@ -886,47 +911,7 @@ fn finish_products(
     spec: &JobSpec,
     layouts: &[crate::store::h5md::GroupLayout],
 ) -> Result<()> {
-    let tmp = dir.join(".frames.h5.tmp");
-    let write = h5_at("write the joined frames");
-    let joined = (|| -> std::result::Result<(), H5mdError> {
-        // A temp file until it is finished, fsynced and renamed: no flush per frame.
-        let meta = FileMeta {
-            flush_each_frame: false,
-            ..file_meta(spec, scene)
-        };
-        let mut w = H5mdWriter::create(&tmp, &meta, layouts.to_vec())?;
-        for (_, p) in segments(dir, "frames") {
-            w.append_file(&p, layouts)?;
-        }
-        w.write_table(&exit_table(&st.system, &scene.labels))?;
-        if let Some(m) = &st.measure {
-            let mut sys = st.system.clone();
-            let contacts = sys.contact_forces();
-            let labels: Vec<u32> = sys
-                .grains
-                .id
-                .iter()
-                .map(|&id| scene.labels[id as usize] as u32)
-                .collect();
-            for t in m.tables(&contacts, &labels) {
-                w.write_table(&t)?;
-            }
-        }
-        w.finish()
-    })();
-    joined.map_err(write)?;
-    fsync_file(&tmp)?;
-    let frames = dir.join("frames.h5");
-    std::fs::rename(&tmp, &frames).map_err(io("rename a file to", &frames))?;
-    let tel: Vec<PathBuf> = segments(dir, "telemetry")
-        .into_iter()
-        .map(|s| s.1)
-        .collect();
-    let tel_tmp = dir.join(".telemetry.mcap.tmp");
-    telemetry::join(&tel, &tel_tmp).map_err(tel_at("write the joined telemetry"))?;
-    let telemetry = dir.join("telemetry.mcap");
-    std::fs::rename(&tel_tmp, &telemetry).map_err(io("rename a file to", &telemetry))?;
-    sync_dir(dir)?;
+    join_products(dir, st, scene, spec, layouts, true)?;
     let mut products = serde_json::Map::new();
     for name in PRODUCTS {
         let p = dir.join(name);
@@ -953,4 +938,58 @@ fn finish_products(
         let _ = std::fs::remove_file(p);
     }
     Ok(())
+}
+
+/// Join the segments into `frames.h5` (with the exit table, and the measurement's tables
+/// when `measured`: not for a job that failed before its end) and `telemetry.mcap`, each
+/// written to a temp file, fsynced and renamed.
+fn join_products(
+    dir: &Path,
+    st: &JobState,
+    scene: &Scene,
+    spec: &JobSpec,
+    layouts: &[crate::store::h5md::GroupLayout],
+    measured: bool,
+) -> Result<()> {
+    let tmp = dir.join(".frames.h5.tmp");
+    let write = h5_at("write the joined frames");
+    let joined = (|| -> std::result::Result<(), H5mdError> {
+        // A temp file until it is finished, fsynced and renamed: no flush per frame.
+        let meta = FileMeta {
+            flush_each_frame: false,
+            ..file_meta(spec, scene)
+        };
+        let mut w = H5mdWriter::create(&tmp, &meta, layouts.to_vec())?;
+        for (_, p) in segments(dir, "frames") {
+            w.append_segment(&p)?;
+        }
+        w.write_table(&exit_table(&st.system, &scene.labels))?;
+        if let Some(m) = st.measure.as_ref().filter(|_| measured) {
+            let mut sys = st.system.clone();
+            let contacts = sys.contact_forces();
+            let labels: Vec<u32> = sys
+                .grains
+                .id
+                .iter()
+                .map(|&id| scene.labels[id as usize] as u32)
+                .collect();
+            for t in m.tables(&contacts, &labels) {
+                w.write_table(&t)?;
+            }
+        }
+        w.finish()
+    })();
+    joined.map_err(write)?;
+    fsync_file(&tmp)?;
+    let frames = dir.join("frames.h5");
+    std::fs::rename(&tmp, &frames).map_err(io("rename a file to", &frames))?;
+    let tel: Vec<PathBuf> = segments(dir, "telemetry")
+        .into_iter()
+        .map(|s| s.1)
+        .collect();
+    let tel_tmp = dir.join(".telemetry.mcap.tmp");
+    telemetry::join(&tel, &tel_tmp).map_err(tel_at("write the joined telemetry"))?;
+    let telemetry = dir.join("telemetry.mcap");
+    std::fs::rename(&tel_tmp, &telemetry).map_err(io("rename a file to", &telemetry))?;
+    sync_dir(dir)
 }

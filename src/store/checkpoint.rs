@@ -27,7 +27,7 @@
 //! 24      4     job_id length n       u32
 //! 28      n     job_id                UTF-8
 //! 28+n    8     payload length m      u64
-//! 36+n    m     payload               zstd frame (level 1) of the state's bincode 2
+//! 36+n    m     payload               zstd frame (level −5) of the state's bincode 2
 //!                                       encoding (standard config, via serde)
 //! 36+n+m  16    XXH3-128 of bytes [0, 36+n+m), as a little-endian u128
 //! ```
@@ -42,8 +42,8 @@
 //! thread. The damage to detect is a torn or altered file, not an adversary, and XXH3 reads
 //! many GB/s.
 //!
-//! From version 5 on the payload is compressed (zstd, level 1): the 65 MB state of a
-//! 512 000-grain jet takes 4.1 MB, most of its grains cruising with the same velocity and
+//! From version 5 on the payload is compressed (zstd; the level is the writer's choice, the
+//! reader takes any): the 65 MB state of a 512 000-grain jet takes 6.6 MB (4.1 MB at level 1), most of its grains cruising with the same velocity and
 //! no acceleration, and writing it costs less than the writes of the raw bytes saved.
 //! Version 4 (the same layout, the payload as it is) is still read, so that a job resumes
 //! across the change.
@@ -84,9 +84,13 @@ pub const FORMAT_VERSION: u32 = 5;
 /// The oldest format version still read: 4, whose payload is not compressed.
 const OLDEST_READ_VERSION: u32 = 4;
 
-/// The zstd level of the payload: the fastest of the standard levels. On the state of a
-/// 512 000-grain jet, levels 1 and 3 compress to 4.1 and 3.8 MB, at 0.09 and 0.16 s.
-const ZSTD_LEVEL: i32 = 1;
+/// The zstd level of the payload, one of the fast (negative) levels. On the 0.7 MB state of
+/// the reference job after the impact (dense, every grain moving), level −5 compresses at
+/// 1.6 GB/s to 0.41 MB and level 1 at 0.36 GB/s to 0.42 MB; on the 65 MB state of a
+/// 512 000-grain jet (most of it cruising), both run at 0.65–0.73 GB/s, to 6.6 and 4.1 MB
+/// (`zstd -b`, one core). The checkpoints' CPU time is what counts in the engine's
+/// overhead; the size, a few percent of the raw state's, hardly matters.
+const ZSTD_LEVEL: i32 = -5;
 
 /// The first format version whose checksum is an XXH3-128 (the versions before it end
 /// with a SHA-256).

@@ -75,6 +75,15 @@ pub enum H5mdError {
         /// The file being written.
         path: PathBuf,
     },
+    /// A frame segment (a plain file, see [`crate::store::segment`]) could not be read or
+    /// written.
+    #[error("frame segment {}: {source}", path.display())]
+    Io {
+        /// The file being read or written.
+        path: PathBuf,
+        /// The operating system's error.
+        source: std::io::Error,
+    },
     /// The writer thread of a [`FrameSink`] could not be started, or stopped without a
     /// result (it panicked).
     #[error("HDF5 file {}: writer thread: {message}", path.display())]
@@ -87,8 +96,9 @@ pub enum H5mdError {
 }
 
 impl H5mdError {
-    /// A copy of the error (`hdf5::Error` is reference-counted, so this is cheap).
-    fn duplicate(&self) -> Self {
+    /// A copy of the error (`hdf5::Error` is reference-counted, so this is cheap; an I/O
+    /// error keeps its `errno`).
+    pub(crate) fn duplicate(&self) -> Self {
         match self {
             Self::Hdf5 { path, source } => Self::Hdf5 {
                 path: path.clone(),
@@ -97,6 +107,13 @@ impl H5mdError {
             Self::Input { path, message } => Self::Input {
                 path: path.clone(),
                 message: message.clone(),
+            },
+            Self::Io { path, source } => Self::Io {
+                path: path.clone(),
+                source: source.raw_os_error().map_or_else(
+                    || std::io::Error::new(source.kind(), source.to_string()),
+                    std::io::Error::from_raw_os_error,
+                ),
             },
             Self::Poisoned { path } => Self::Poisoned { path: path.clone() },
             Self::Thread { path, message } => Self::Thread {
@@ -161,7 +178,8 @@ pub struct FileMeta {
     pub deflate_level: u8,
     /// Flush the file after every frame, so that a run that dies later leaves it readable
     /// with every frame before. A file that is thrown away when its writer dies (a job's
-    /// segment past its last checkpoint) does without: it is flushed when it is finished.
+    /// joined products, written to a temp file and renamed) does without: it is flushed
+    /// when it is finished.
     pub flush_each_frame: bool,
 }
 
@@ -206,7 +224,7 @@ pub struct Table {
 }
 
 /// Internal error, turned into an [`H5mdError`] (which names the file) at the public boundary.
-enum Fail {
+pub(crate) enum Fail {
     Hdf5(hdf5::Error),
     Input(String),
 }
@@ -218,7 +236,7 @@ impl From<hdf5::Error> for Fail {
 }
 
 impl Fail {
-    fn at(self, path: &Path) -> H5mdError {
+    pub(crate) fn at(self, path: &Path) -> H5mdError {
         match self {
             Self::Hdf5(source) => H5mdError::Hdf5 {
                 path: path.to_path_buf(),
@@ -232,7 +250,7 @@ impl Fail {
     }
 }
 
-type R<T> = Result<T, Fail>;
+pub(crate) type R<T> = Result<T, Fail>;
 
 /// Input error with a formatted message.
 fn input<T>(message: impl Into<String>) -> R<T> {
@@ -244,7 +262,7 @@ const H5MD_VERSION: [i32; 2] = [1, 1];
 /// Spatial dimension.
 const DIM: usize = 2;
 /// Most slots in one chunk of a per-slot dataset.
-const CHUNK_SLOTS: usize = 16384;
+pub(crate) const CHUNK_SLOTS: usize = 16384;
 /// Frames per chunk of the `step` and `time` datasets.
 const CHUNK_FRAMES: usize = 1024;
 /// Rows of about this many values make one chunk of a table dataset.
@@ -400,41 +418,6 @@ impl ChunkEncoder {
     }
 }
 
-/// One stored chunk of a dataset: where it starts, which filters it skipped, its bytes.
-struct StoredChunk {
-    offset: Vec<u64>,
-    mask: u32,
-    size: usize,
-}
-
-/// The frames of a file that [`H5mdWriter::append_file`] copies chunk by chunk: their steps
-/// and times, and per group, per element (in [`GroupHandles::elements`] order) the `value`
-/// dataset and its stored chunks.
-struct RawCopy {
-    steps: Vec<i64>,
-    times: Vec<f64>,
-    sources: Vec<Vec<(Dataset, Vec<StoredChunk>)>>,
-}
-
-/// Reads the stored bytes of the chunk at `offset` into `buf` (as long as the chunk) and
-/// its filter mask into `mask`.
-fn read_chunk(ds: &Dataset, offset: &[u64], mask: &mut u32, buf: &mut [u8]) -> hdf5::Result<()> {
-    // SAFETY: `offset` has one entry per axis of `ds` (it came from the chunk's own
-    // record) and `buf` is as long as the stored chunk (its recorded size).
-    hdf5::sync::sync(|| {
-        let code = unsafe {
-            hdf5_sys::h5d::H5Dread_chunk(
-                ds.id(),
-                hdf5_sys::h5p::H5P_DEFAULT,
-                offset.as_ptr(),
-                mask,
-                buf.as_mut_ptr().cast(),
-            )
-        };
-        checked(code, "read", offset)
-    })
-}
-
 /// `Ok` for a non-negative `code` of a raw chunk call, else HDF5's error stack (whose
 /// messages carry the `errno` of a storage fault, see [`crate::store::fault`]).
 fn checked(code: hdf5_sys::h5::herr_t, what: &str, offset: &[u64]) -> hdf5::Result<()> {
@@ -465,163 +448,125 @@ fn write_chunk(ds: &Dataset, offset: &[u64], mask: u32, bytes: &[u8]) -> hdf5::R
     })
 }
 
-/// Writes one H5MD 1.1 file: the static structure at creation, then frames and tables.
-///
-/// HDF5 serialises all its calls behind one global lock; use one writer per file from one
-/// thread (see [`FrameSink`] for a writer on a thread of its own).
-pub struct H5mdWriter {
-    path: PathBuf,
-    file: File,
+/// One group's shape, all a frame's checks and chunks depend on.
+#[derive(Clone, Debug)]
+struct GroupShape {
+    name: String,
+    slots: usize,
+    extra: usize,
+}
+
+impl GroupShape {
+    /// Slots per chunk of the group's per-slot datasets, and chunks per row.
+    fn chunking(&self) -> (usize, usize) {
+        let per_chunk = self.slots.clamp(1, CHUNK_SLOTS);
+        (per_chunk, self.slots.div_ceil(per_chunk))
+    }
+}
+
+/// One frame as the file stores it: its step and time, and the encoded chunks of its rows
+/// (shuffle, then deflate) in the order the file takes them: group by group, a group's
+/// elements as [`GroupHandles::elements`] lists them, an element's chunks by slot.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub(crate) struct EncodedFrame {
+    pub(crate) step: i64,
+    pub(crate) time: f64,
+    /// Stored size of every chunk, in order.
+    pub(crate) sizes: Vec<u32>,
+    /// The chunks' bytes, one after the other.
+    pub(crate) bytes: Vec<u8>,
+}
+
+/// Checks frames against the layouts and the H5MD rules, and encodes them as the file stores
+/// them: the work shared by [`H5mdWriter`] and a job's segment writer
+/// ([`crate::store::segment`]), whose chunks the join stores as they are.
+pub(crate) struct FrameEncoder {
+    groups: Vec<GroupShape>,
     precision: Precision,
     deflate_level: u8,
-    flush_each_frame: bool,
-    observables: Group,
-    groups: Vec<GroupHandles>,
-    frames: usize,
+    /// Step and time of the last frame encoded (or stored by a join).
     last: Option<(i64, f64)>,
-    poisoned: bool,
     scratch: Scratch,
 }
 
-impl std::fmt::Debug for H5mdWriter {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("H5mdWriter")
-            .field("path", &self.path)
-            .field(
-                "groups",
-                &self.groups.iter().map(|g| &g.name).collect::<Vec<_>>(),
-            )
-            .field("frames", &self.frames)
-            .field("poisoned", &self.poisoned)
-            .finish_non_exhaustive()
-    }
-}
-
-impl H5mdWriter {
-    /// Create (truncate) the file and write the static structure.
-    ///
-    /// # Errors
-    ///
-    /// [`H5mdError::Input`] for metadata or layouts that cannot be stored (checked before
-    /// the file is touched): a deflate level outside 1..=9, per-slot arrays whose length is
-    /// not `slots`, empty, repeated or reserved names, parameters that are not a JSON object,
-    /// strings with NUL characters; [`H5mdError::Hdf5`] when HDF5 cannot create or write the
-    /// file.
-    pub fn create(
-        path: &Path,
-        meta: &FileMeta,
-        layouts: Vec<GroupLayout>,
-    ) -> Result<Self, H5mdError> {
-        Self::create_inner(path, meta, &layouts).map_err(|e| e.at(path))
-    }
-
-    fn create_inner(path: &Path, meta: &FileMeta, layouts: &[GroupLayout]) -> R<Self> {
+impl FrameEncoder {
+    /// An encoder for files of `meta` and `layouts`, which it validates.
+    pub(crate) fn new(meta: &FileMeta, layouts: &[GroupLayout]) -> R<Self> {
         validate_meta(meta)?;
         validate_layouts(layouts)?;
-
-        let mut builder = File::with_options();
-        // At least the 1.8 object formats: superblock version 2 (as H5MD recommends) and
-        // dense attribute storage. No modification times, for identical files from
-        // identical calls.
-        builder
-            .with_fapl(|p| p.libver_v18())
-            .with_fcpl(|p| p.obj_track_times(false));
-        let file = builder.create(path)?;
-
-        let h5md = new_group(&file, "h5md")?;
-        h5md.new_attr_builder()
-            .with_data(&H5MD_VERSION[..])
-            .create("version")?;
-        let author = new_group(&h5md, "author")?;
-        write_fixed_string(&author, "name", &meta.author)?;
-        let creator = new_group(&h5md, "creator")?;
-        write_fixed_string(&creator, "name", &meta.creator)?;
-        write_fixed_string(&creator, "version", &meta.creator_version)?;
-
-        let particles = new_group(&file, "particles")?;
-        let mut groups = Vec::with_capacity(layouts.len());
-        for layout in layouts {
-            groups.push(create_particle_group(&particles, layout, meta)?);
-        }
-
-        let observables = new_group(&file, "observables")?;
-        let parameters = new_group(&file, "parameters")?;
-        write_parameters(&parameters, &meta.parameters)?;
-        file.flush()?;
-
         Ok(Self {
-            path: path.to_path_buf(),
-            file,
+            groups: layouts
+                .iter()
+                .map(|l| GroupShape {
+                    name: l.name.clone(),
+                    slots: l.slots,
+                    extra: l.extra.len(),
+                })
+                .collect(),
             precision: meta.precision,
             deflate_level: meta.deflate_level,
-            flush_each_frame: meta.flush_each_frame,
-            observables,
-            groups,
-            frames: 0,
             last: None,
-            poisoned: false,
             scratch: Scratch::new(meta.deflate_level),
         })
     }
 
-    /// Append one frame to every group (extends each time-dependent element by one along its
-    /// first axis).
-    ///
-    /// The frame is checked whole before anything is written: a rejected frame
-    /// ([`H5mdError::Input`]) leaves the file as it was. After an HDF5 failure the writer is
-    /// poisoned and refuses further data.
-    ///
-    /// # Errors
-    ///
-    /// [`H5mdError::Input`] if the frame does not match the layouts (number of groups, array
-    /// lengths, extra arrays), an occupied slot has a negative id or two slots share an id,
-    /// the step does not increase, or the time is not finite or decreases;
-    /// [`H5mdError::Hdf5`] if HDF5 fails; [`H5mdError::Poisoned`] after an earlier HDF5
-    /// failure.
-    pub fn write_frame(&mut self, frame: &Frame) -> Result<(), H5mdError> {
-        if self.poisoned {
-            return Err(H5mdError::Poisoned {
-                path: self.path.clone(),
-            });
+    /// What makes two files' chunks interchangeable, as bytes: the precision, the deflate
+    /// level, the slots per chunk, and per group its slots and extra elements.
+    pub(crate) fn storage_key(&self) -> Vec<u8> {
+        let mut k = vec![
+            match self.precision {
+                Precision::F32 => 4,
+                Precision::F64 => 8,
+            },
+            self.deflate_level,
+        ];
+        let count = |n: usize| u64::try_from(n).expect("a count fits in 64 bits");
+        k.extend_from_slice(&count(CHUNK_SLOTS).to_le_bytes());
+        k.extend_from_slice(&count(self.groups.len()).to_le_bytes());
+        for g in &self.groups {
+            k.extend_from_slice(&count(g.slots).to_le_bytes());
+            k.extend_from_slice(&count(g.extra).to_le_bytes());
         }
-        if let Err(message) = self.check_frame(frame) {
-            return Err(H5mdError::Input {
-                path: self.path.clone(),
-                message,
-            });
+        k
+    }
+
+    /// Chunks of one frame: per group, its time-dependent elements (id, position, velocity
+    /// and the extras) times its chunks per row.
+    pub(crate) fn chunks_per_frame(&self) -> usize {
+        self.groups
+            .iter()
+            .map(|g| (3 + g.extra) * g.chunking().1)
+            .sum()
+    }
+
+    /// Whether a frame of `step` and `time` may follow the last one.
+    pub(crate) fn follows(&self, step: i64, time: f64) -> Result<(), String> {
+        if !time.is_finite() {
+            return Err(format!("frame time {time} is not finite"));
         }
-        match self.write_frame_unchecked(frame) {
-            Ok(()) => {
-                self.frames += 1;
-                self.last = Some((frame.step, frame.time));
-                Ok(())
+        if let Some((last_step, last_time)) = self.last {
+            if step <= last_step {
+                return Err(format!(
+                    "frame step {step} does not increase (previous frame: step {last_step})"
+                ));
             }
-            Err(e) => {
-                self.poisoned = true;
-                Err(e.at(&self.path))
+            if time < last_time {
+                return Err(format!(
+                    "frame time {time} decreases (previous frame: time {last_time})"
+                ));
             }
         }
+        Ok(())
+    }
+
+    /// Marks a frame of `step` and `time` as the last one.
+    pub(crate) fn advance(&mut self, step: i64, time: f64) {
+        self.last = Some((step, time));
     }
 
     /// Checks a frame against the layouts and the H5MD rules.
-    fn check_frame(&mut self, frame: &Frame) -> Result<(), String> {
-        if !frame.time.is_finite() {
-            return Err(format!("frame time {} is not finite", frame.time));
-        }
-        if let Some((step, time)) = self.last {
-            if frame.step <= step {
-                return Err(format!(
-                    "frame step {} does not increase (previous frame: step {step})",
-                    frame.step
-                ));
-            }
-            if frame.time < time {
-                return Err(format!(
-                    "frame time {} decreases (previous frame: time {time})",
-                    frame.time
-                ));
-            }
-        }
+    pub(crate) fn check(&mut self, frame: &Frame) -> Result<(), String> {
+        self.follows(frame.step, frame.time)?;
         if frame.groups.len() != self.groups.len() {
             return Err(format!(
                 "frame has {} groups, the file has {}",
@@ -644,12 +589,12 @@ impl H5mdWriter {
                     ));
                 }
             }
-            if data.extra.len() != g.extra.len() {
+            if data.extra.len() != g.extra {
                 return Err(format!(
                     "group {}: {} extra arrays for {} extra elements",
                     g.name,
                     data.extra.len(),
-                    g.extra.len()
+                    g.extra
                 ));
             }
             for (k, values) in data.extra.iter().enumerate() {
@@ -687,32 +632,233 @@ impl H5mdWriter {
         Ok(())
     }
 
-    fn write_frame_unchecked(&mut self, frame: &Frame) -> R<()> {
-        let row = self.frames;
+    /// Encodes a frame that passed [`FrameEncoder::check`] into `out`, and marks it as the
+    /// last one. A slot of id -1 gets NaN in every element but `id`.
+    pub(crate) fn encode(&mut self, frame: &Frame, out: &mut EncodedFrame) -> R<()> {
+        out.step = frame.step;
+        out.time = frame.time;
+        out.sizes.clear();
+        out.bytes.clear();
         let s = &mut self.scratch;
         for (g, data) in self.groups.iter().zip(&frame.groups) {
+            let (per_chunk, _) = g.chunking();
             let ids = &data.id[..];
-            g.id.grow(row, &[frame.step], &[frame.time])?;
-            g.id.put_row(row, ids, -1, &mut s.encoder)?;
-            for (elem, values) in [(&g.position, &data.position), (&g.velocity, &data.velocity)] {
-                elem.grow(row, &[frame.step], &[frame.time])?;
+            push_row(out, &mut s.encoder, ids, -1, per_chunk)?;
+            for values in [&data.position, &data.velocity] {
                 match self.precision {
                     Precision::F64 => {
                         masked_into(&mut s.vec64, values, ids, |v| v, [f64::NAN; 2]);
-                        elem.put_row(row, s.vec64.as_flattened(), f64::NAN, &mut s.encoder)?;
+                        push_row(
+                            out,
+                            &mut s.encoder,
+                            s.vec64.as_flattened(),
+                            f64::NAN,
+                            DIM * per_chunk,
+                        )?;
                     }
                     Precision::F32 => {
                         #[allow(clippy::cast_possible_truncation)] // rounding to f32 is the point
                         let narrow = |v: [f64; 2]| [v[0] as f32, v[1] as f32];
                         masked_into(&mut s.vec32, values, ids, narrow, [f32::NAN; 2]);
-                        elem.put_row(row, s.vec32.as_flattened(), f32::NAN, &mut s.encoder)?;
+                        push_row(
+                            out,
+                            &mut s.encoder,
+                            s.vec32.as_flattened(),
+                            f32::NAN,
+                            DIM * per_chunk,
+                        )?;
                     }
                 }
             }
-            for (elem, values) in g.extra.iter().zip(&data.extra) {
-                elem.grow(row, &[frame.step], &[frame.time])?;
+            for values in &data.extra {
                 masked_into(&mut s.scalar, values, ids, |v| v, f64::NAN);
-                elem.put_row(row, &s.scalar, f64::NAN, &mut s.encoder)?;
+                push_row(out, &mut s.encoder, &s.scalar, f64::NAN, per_chunk)?;
+            }
+        }
+        self.advance(frame.step, frame.time);
+        Ok(())
+    }
+}
+
+/// Appends the chunks of one row, `values` cut into chunks of `len` values (the last padded
+/// with `fill`), each encoded by `encoder`, to `out`.
+fn push_row<T: LeBytes<N>, const N: usize>(
+    out: &mut EncodedFrame,
+    encoder: &mut ChunkEncoder,
+    values: &[T],
+    fill: T,
+    len: usize,
+) -> R<()> {
+    for part in values.chunks(len) {
+        let bytes = encoder.encode(part, fill, len)?;
+        let size = u32::try_from(bytes.len())
+            .map_err(|_| Fail::Input(format!("a chunk of {} bytes", bytes.len())))?;
+        out.sizes.push(size);
+        out.bytes.extend_from_slice(bytes);
+    }
+    Ok(())
+}
+
+/// Writes one H5MD 1.1 file: the static structure at creation, then frames and tables.
+///
+/// HDF5 serialises all its calls behind one global lock; use one writer per file from one
+/// thread (see [`FrameSink`] for a writer on a thread of its own).
+pub struct H5mdWriter {
+    path: PathBuf,
+    file: File,
+    deflate_level: u8,
+    flush_each_frame: bool,
+    observables: Group,
+    groups: Vec<GroupHandles>,
+    frames: usize,
+    poisoned: bool,
+    encoder: FrameEncoder,
+    /// The frame being written, encoded.
+    encoded: EncodedFrame,
+}
+
+impl std::fmt::Debug for H5mdWriter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("H5mdWriter")
+            .field("path", &self.path)
+            .field(
+                "groups",
+                &self.groups.iter().map(|g| &g.name).collect::<Vec<_>>(),
+            )
+            .field("frames", &self.frames)
+            .field("poisoned", &self.poisoned)
+            .finish_non_exhaustive()
+    }
+}
+
+impl H5mdWriter {
+    /// Create (truncate) the file and write the static structure.
+    ///
+    /// # Errors
+    ///
+    /// [`H5mdError::Input`] for metadata or layouts that cannot be stored (checked before
+    /// the file is touched): a deflate level outside 1..=9, per-slot arrays whose length is
+    /// not `slots`, empty, repeated or reserved names, parameters that are not a JSON object,
+    /// strings with NUL characters; [`H5mdError::Hdf5`] when HDF5 cannot create or write the
+    /// file.
+    pub fn create(
+        path: &Path,
+        meta: &FileMeta,
+        layouts: Vec<GroupLayout>,
+    ) -> Result<Self, H5mdError> {
+        Self::create_inner(path, meta, &layouts).map_err(|e| e.at(path))
+    }
+
+    fn create_inner(path: &Path, meta: &FileMeta, layouts: &[GroupLayout]) -> R<Self> {
+        let encoder = FrameEncoder::new(meta, layouts)?;
+
+        let mut builder = File::with_options();
+        // At least the 1.8 object formats: superblock version 2 (as H5MD recommends) and
+        // dense attribute storage. No modification times, for identical files from
+        // identical calls.
+        builder
+            .with_fapl(|p| p.libver_v18())
+            .with_fcpl(|p| p.obj_track_times(false));
+        let file = builder.create(path)?;
+
+        let h5md = new_group(&file, "h5md")?;
+        h5md.new_attr_builder()
+            .with_data(&H5MD_VERSION[..])
+            .create("version")?;
+        let author = new_group(&h5md, "author")?;
+        write_fixed_string(&author, "name", &meta.author)?;
+        let creator = new_group(&h5md, "creator")?;
+        write_fixed_string(&creator, "name", &meta.creator)?;
+        write_fixed_string(&creator, "version", &meta.creator_version)?;
+
+        let particles = new_group(&file, "particles")?;
+        let mut groups = Vec::with_capacity(layouts.len());
+        for layout in layouts {
+            groups.push(create_particle_group(&particles, layout, meta)?);
+        }
+
+        let observables = new_group(&file, "observables")?;
+        let parameters = new_group(&file, "parameters")?;
+        write_parameters(&parameters, &meta.parameters)?;
+        file.flush()?;
+
+        Ok(Self {
+            path: path.to_path_buf(),
+            file,
+            deflate_level: meta.deflate_level,
+            flush_each_frame: meta.flush_each_frame,
+            observables,
+            groups,
+            frames: 0,
+            poisoned: false,
+            encoder,
+            encoded: EncodedFrame::default(),
+        })
+    }
+
+    /// Append one frame to every group (extends each time-dependent element by one along its
+    /// first axis).
+    ///
+    /// The frame is checked whole before anything is written: a rejected frame
+    /// ([`H5mdError::Input`]) leaves the file as it was. After an HDF5 failure the writer is
+    /// poisoned and refuses further data.
+    ///
+    /// # Errors
+    ///
+    /// [`H5mdError::Input`] if the frame does not match the layouts (number of groups, array
+    /// lengths, extra arrays), an occupied slot has a negative id or two slots share an id,
+    /// the step does not increase, or the time is not finite or decreases;
+    /// [`H5mdError::Hdf5`] if HDF5 fails; [`H5mdError::Poisoned`] after an earlier HDF5
+    /// failure.
+    pub fn write_frame(&mut self, frame: &Frame) -> Result<(), H5mdError> {
+        if self.poisoned {
+            return Err(H5mdError::Poisoned {
+                path: self.path.clone(),
+            });
+        }
+        if let Err(message) = self.encoder.check(frame) {
+            return Err(H5mdError::Input {
+                path: self.path.clone(),
+                message,
+            });
+        }
+        let stored = self
+            .encoder
+            .encode(frame, &mut self.encoded)
+            .and_then(|()| self.store(&self.encoded));
+        match stored {
+            Ok(()) => {
+                self.frames += 1;
+                Ok(())
+            }
+            Err(e) => {
+                self.poisoned = true;
+                Err(e.at(&self.path))
+            }
+        }
+    }
+
+    /// Stores an encoded frame as the next row of every element: the element grown, then
+    /// its chunks written whole (`H5Dwrite_chunk`), element by element, then a flush if
+    /// the file takes one per frame. The calls depend on the frame alone, not on how it
+    /// came (written here or joined from a segment), so neither do the file's bytes.
+    fn store(&self, frame: &EncodedFrame) -> R<()> {
+        let row = self.frames;
+        let (mut sizes, mut at) = (frame.sizes.iter(), 0);
+        let short = || Fail::Input("an encoded frame has fewer chunks than the layout".into());
+        for g in &self.groups {
+            let per_chunk = g.slots.clamp(1, CHUNK_SLOTS);
+            for (_, elem) in g.elements() {
+                elem.grow(row, &[frame.step], &[frame.time])?;
+                let mut offset = vec![0u64; elem.tail.len() + 1];
+                offset[0] = row as u64;
+                for j in 0..g.slots.div_ceil(per_chunk) {
+                    let size = *sizes.next().ok_or_else(short)? as usize;
+                    let bytes = frame.bytes.get(at..at + size).ok_or_else(short)?;
+                    offset[1] = (j * per_chunk) as u64;
+                    write_chunk(&elem.value, &offset, 0, bytes)?;
+                    at += size;
+                }
             }
         }
         if self.flush_each_frame {
@@ -803,156 +949,49 @@ impl H5mdWriter {
         Ok(())
     }
 
-    /// Append every frame of `path`, a file this module wrote with the same layouts and
-    /// storage (precision, deflate level): the joining of segment files.
+    /// Append every frame of the segment `path` (a plain file of encoded chunks that
+    /// [`crate::store::segment::SegmentWriter`] wrote with the same layouts and storage): the
+    /// joining of a job's segments. The chunks are stored as they are, neither decoded nor
+    /// encoded again, so the frames keep their bits, and the file's bytes do not depend on
+    /// how its frames were split into segments.
     ///
-    /// The stored (compressed) chunks are copied as they are, neither decoded nor encoded
-    /// again, so the frames keep their bits. A file whose storage differs in any way (element
-    /// type, chunk shape, filters, shape, steps that do not follow this file's) is read and
-    /// written frame by frame instead, with [`read_frames`] and [`H5mdWriter::write_frame`]
-    /// and their checks and errors.
+    /// The segment is read and checked whole first; a segment that is damaged, of another
+    /// storage, or whose frames do not follow this file's leaves the file as it was.
     ///
     /// # Errors
     ///
-    /// Those of [`read_frames`] and [`H5mdWriter::write_frame`]; [`H5mdError::Hdf5`] naming
-    /// `path` when a stored chunk cannot be read, naming this file (which is then poisoned)
-    /// when one cannot be written.
-    pub fn append_file(&mut self, path: &Path, layouts: &[GroupLayout]) -> Result<(), H5mdError> {
+    /// [`H5mdError::Io`] when the segment cannot be read; [`H5mdError::Input`] naming `path`
+    /// when it is not a whole segment of this file's storage (see [`crate::store::segment`]
+    /// for what is checked), or when its frames do not follow this file's, as
+    /// [`H5mdWriter::write_frame`] refuses them; [`H5mdError::Hdf5`] when a chunk cannot be
+    /// written (the file is then poisoned).
+    pub fn append_segment(&mut self, path: &Path) -> Result<(), H5mdError> {
         if self.poisoned {
             return Err(H5mdError::Poisoned {
                 path: self.path.clone(),
             });
         }
-        let at = |source: hdf5::Error| H5mdError::Hdf5 {
-            path: path.to_path_buf(),
-            source,
-        };
-        let file = File::open(path).map_err(at)?;
-        let Some(copy) = self.raw_copy_plan(&file) else {
-            drop(file);
-            for f in read_frames(path, layouts)? {
-                self.write_frame(&f)?;
+        let frames = crate::store::segment::read(path, &self.encoder)?;
+        let last = self.encoder.last;
+        for f in &frames {
+            if let Err(message) = self.encoder.follows(f.step, f.time) {
+                self.encoder.last = last;
+                return Err(H5mdError::Input {
+                    path: path.to_path_buf(),
+                    message,
+                });
             }
-            return Ok(());
-        };
-        if let Err((in_source, e)) = self.copy_rows(&copy) {
-            // Rows may be half written: this file takes no more data.
-            self.poisoned = true;
-            return Err(e.at(if in_source { path } else { &self.path }));
+            self.encoder.advance(f.step, f.time);
         }
-        self.frames += copy.steps.len();
-        if let (Some(&step), Some(&time)) = (copy.steps.last(), copy.times.last()) {
-            self.last = Some((step, time));
+        for f in &frames {
+            if let Err(e) = self.store(f) {
+                // Rows may be half written: this file takes no more data.
+                self.poisoned = true;
+                return Err(e.at(&self.path));
+            }
+            self.frames += 1;
         }
         Ok(())
-    }
-
-    /// Copies the frames of `copy` after this file's, frame by frame: every element's row,
-    /// then its chunks in the order of their offsets, then a flush as `write_frame` makes. The
-    /// calls do not depend on how the frames were split into files, so neither do the
-    /// joined file's bytes. An error says whether it is the source file's (`true`).
-    fn copy_rows(&self, copy: &RawCopy) -> Result<(), (bool, Fail)> {
-        let own = |e: hdf5::Error| (false, Fail::Hdf5(e));
-        let mut buf = Vec::new();
-        let mut next = vec![0usize; copy.sources.iter().map(Vec::len).sum()];
-        for r in 0..copy.steps.len() {
-            let row = self.frames + r;
-            let mut e = 0;
-            for (g, sources) in self.groups.iter().zip(&copy.sources) {
-                for ((_, elem), (value, chunks)) in g.elements().zip(sources) {
-                    elem.grow(row, &copy.steps[r..=r], &copy.times[r..=r])
-                        .map_err(|f| (false, f))?;
-                    while let Some(c) = chunks.get(next[e]).filter(|c| c.offset[0] == r as u64) {
-                        buf.resize(c.size, 0);
-                        let mut mask = c.mask;
-                        read_chunk(value, &c.offset, &mut mask, &mut buf)
-                            .map_err(|f| (true, Fail::Hdf5(f)))?;
-                        let mut to = c.offset.clone();
-                        to[0] = row as u64;
-                        write_chunk(&elem.value, &to, mask, &buf).map_err(own)?;
-                        next[e] += 1;
-                    }
-                    e += 1;
-                }
-            }
-            if self.flush_each_frame {
-                self.file.flush().map_err(own)?;
-            }
-        }
-        Ok(())
-    }
-
-    /// What [`H5mdWriter::append_file`] copies from `file` chunk by chunk, or `None` when
-    /// the file's storage differs from this file's in any way.
-    fn raw_copy_plan(&self, file: &File) -> Option<RawCopy> {
-        // Every element of every group has a row per frame (`write_frame` writes them
-        // together): the steps and times are the first group's position's, and the other
-        // elements' are written from them; each `value` must have as many rows.
-        let first = self.groups.first()?;
-        let base = |g: &GroupHandles, e: &str| format!("particles/{}/{e}", g.name);
-        let steps: Vec<i64> = file
-            .dataset(&format!("{}/step", base(first, "position")))
-            .and_then(|d| d.read_raw())
-            .ok()?;
-        let times: Vec<f64> = file
-            .dataset(&format!("{}/time", base(first, "position")))
-            .and_then(|d| d.read_raw())
-            .ok()?;
-        // The frames' own rules (see `check_frame`): steps increase, times are finite and
-        // do not decrease, from this file's last frame on.
-        if steps.len() != times.len() {
-            return None;
-        }
-        let mut last = self.last;
-        for (&step, &time) in steps.iter().zip(&times) {
-            let follows = last.is_none_or(|(s, t)| step > s && time >= t);
-            if !(time.is_finite() && follows) {
-                return None;
-            }
-            last = Some((step, time));
-        }
-        let mut sources = Vec::with_capacity(self.groups.len());
-        for g in &self.groups {
-            let mut elements = Vec::new();
-            for (name, elem) in g.elements() {
-                let path = base(g, name);
-                let value = file.dataset(&format!("{path}/value")).ok()?;
-                let mut shape = vec![steps.len()];
-                shape.extend_from_slice(&elem.tail);
-                let alike = value.shape() == shape
-                    && value.chunk() == elem.value.chunk()
-                    && value.filters() == elem.value.filters()
-                    && value.dtype().ok()? == elem.value.dtype().ok()?;
-                if !alike {
-                    return None;
-                }
-                let per_row = g.slots.div_ceil(CHUNK_SLOTS);
-                let count = value.num_chunks()?;
-                if count != steps.len() * per_row {
-                    return None;
-                }
-                let mut chunks = Vec::with_capacity(count);
-                for k in 0..count {
-                    let info = value.chunk_info(k)?;
-                    if info.addr == hdf5_sys::h5::HADDR_UNDEF || info.size == 0 {
-                        return None;
-                    }
-                    chunks.push(StoredChunk {
-                        offset: info.offset,
-                        mask: info.filter_mask,
-                        size: usize::try_from(info.size).ok()?,
-                    });
-                }
-                chunks.sort_by(|a, b| a.offset.cmp(&b.offset));
-                elements.push((value, chunks));
-            }
-            sources.push(elements);
-        }
-        Some(RawCopy {
-            steps,
-            times,
-            sources,
-        })
     }
 
     /// Flush and close the file.
@@ -1029,28 +1068,6 @@ impl Element {
             value,
             tail: value_tail,
         })
-    }
-
-    /// Stores row `row` of `value` (grown beforehand, [`Element::grow`]) from `values`, the row's numbers in
-    /// order, chunk by chunk: each encoded by `encoder` and written whole, the last one
-    /// padded with `fill` where it passes the last slot.
-    fn put_row<T: LeBytes<N>, const N: usize>(
-        &self,
-        row: usize,
-        values: &[T],
-        fill: T,
-        encoder: &mut ChunkEncoder,
-    ) -> R<()> {
-        let per_slot: usize = self.tail[1..].iter().product();
-        let chunk_slots = self.tail[0].clamp(1, CHUNK_SLOTS);
-        let mut offset = vec![0u64; self.tail.len() + 1];
-        offset[0] = row as u64;
-        for (j, part) in values.chunks(chunk_slots * per_slot).enumerate() {
-            offset[1] = (j * chunk_slots) as u64;
-            let bytes = encoder.encode(part, fill, chunk_slots * per_slot)?;
-            write_chunk(&self.value, &offset, 0, bytes)?;
-        }
-        Ok(())
     }
 
     /// Grows the element to hold rows `row..row + steps.len()` and writes their steps
@@ -1392,14 +1409,49 @@ fn validate_layouts(layouts: &[GroupLayout]) -> R<()> {
     Ok(())
 }
 
+/// What a [`FrameSink`]'s thread writes into: an H5MD file ([`H5mdWriter`]) or a job's
+/// frame segment ([`crate::store::segment::SegmentWriter`]).
+pub trait FrameStore {
+    /// Append one frame.
+    ///
+    /// # Errors
+    ///
+    /// The store's own, see [`H5mdWriter::write_frame`].
+    fn write_frame(&mut self, frame: &Frame) -> Result<(), H5mdError>;
+    /// Write a table.
+    ///
+    /// # Errors
+    ///
+    /// The store's own, see [`H5mdWriter::write_table`].
+    fn write_table(&mut self, table: &Table) -> Result<(), H5mdError>;
+    /// Finish and close the file.
+    ///
+    /// # Errors
+    ///
+    /// The store's own, see [`H5mdWriter::finish`].
+    fn finish(self) -> Result<(), H5mdError>;
+}
+
+impl FrameStore for H5mdWriter {
+    fn write_frame(&mut self, frame: &Frame) -> Result<(), H5mdError> {
+        H5mdWriter::write_frame(self, frame)
+    }
+    fn write_table(&mut self, table: &Table) -> Result<(), H5mdError> {
+        H5mdWriter::write_table(self, table)
+    }
+    fn finish(self) -> Result<(), H5mdError> {
+        H5mdWriter::finish(self)
+    }
+}
+
 /// A message for the writer thread.
 enum Msg {
     Frame(Frame),
     Table(Table),
 }
 
-/// A writer running on its own thread, fed by a bounded channel (HDF5 serialises every call
-/// behind one lock, so exactly one thread touches the file).
+/// A writer ([`FrameStore`]) running on its own thread, fed by a bounded channel (HDF5
+/// serialises every call behind one lock, so exactly one thread touches the file).
 ///
 /// Dropping a sink without [`finish`](Self::finish) still closes the channel and waits for
 /// the thread, so the file is complete, but the thread's result is lost.
@@ -1420,8 +1472,8 @@ impl std::fmt::Debug for FrameSink {
 }
 
 impl FrameSink {
-    /// Start the writer thread; the file is created on that thread; creation errors are
-    /// returned here (wait for the thread's first reply).
+    /// Start the writer thread of an H5MD file; the file is created on that thread;
+    /// creation errors are returned here (wait for the thread's first reply).
     ///
     /// # Errors
     ///
@@ -1432,15 +1484,29 @@ impl FrameSink {
         meta: FileMeta,
         layouts: Vec<GroupLayout>,
     ) -> Result<Self, H5mdError> {
+        let at = path.clone();
+        Self::spawn_with(path, move || H5mdWriter::create(&at, &meta, layouts))
+    }
+
+    /// Start a writer thread that writes into what `create` makes on it (at `path`, which
+    /// errors name); creation errors are returned here.
+    ///
+    /// # Errors
+    ///
+    /// Those of `create`, and [`H5mdError::Thread`] if the thread cannot be started or dies
+    /// before it replies.
+    pub fn spawn_with<W: FrameStore>(
+        path: PathBuf,
+        create: impl FnOnce() -> Result<W, H5mdError> + Send + 'static,
+    ) -> Result<Self, H5mdError> {
         let (tx, rx) = mpsc::sync_channel::<Msg>(SINK_CAPACITY);
         let (ready_tx, ready_rx) = mpsc::channel::<Result<(), H5mdError>>();
         let failure = Arc::new(Mutex::new(None));
         let thread_failure = Arc::clone(&failure);
-        let thread_path = path.clone();
         let thread = thread::Builder::new()
             .name("h5md-writer".to_owned())
             .spawn(move || {
-                let writer = match H5mdWriter::create(&thread_path, &meta, layouts) {
+                let writer = match create() {
                     Ok(w) => w,
                     Err(e) => {
                         // spawn() is waiting for this reply; if it is gone, nobody listens.
@@ -1555,8 +1621,8 @@ impl Drop for FrameSink {
 }
 
 /// The writer thread's loop: write every message, then finish the file.
-fn run_sink(
-    mut writer: H5mdWriter,
+fn run_sink<W: FrameStore>(
+    mut writer: W,
     rx: &mpsc::Receiver<Msg>,
     failure: &Mutex<Option<H5mdError>>,
 ) -> Result<(), H5mdError> {
@@ -1602,7 +1668,7 @@ fn panic_message(payload: Option<Box<dyn std::any::Any + Send>>) -> String {
 }
 
 /// Read back every frame of a file this module wrote, for the groups and
-/// extra elements of `layouts` (used to join segment files).
+/// extra elements of `layouts`.
 pub fn read_frames(path: &Path, layouts: &[GroupLayout]) -> Result<Vec<Frame>, H5mdError> {
     let h5 = |source: hdf5::Error| H5mdError::Hdf5 {
         path: path.to_path_buf(),
@@ -1784,12 +1850,12 @@ pub fn read_last_particles(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use hdf5::filters::Filter;
     use serde_json::json;
 
-    fn meta(precision: Precision) -> FileMeta {
+    pub(crate) fn meta(precision: Precision) -> FileMeta {
         FileMeta {
             author: "Ada Lovelace".to_owned(),
             creator: "granjet".to_owned(),
@@ -1814,7 +1880,7 @@ mod tests {
         }
     }
 
-    fn layouts() -> Vec<GroupLayout> {
+    pub(crate) fn layouts() -> Vec<GroupLayout> {
         vec![
             GroupLayout {
                 name: "jet".to_owned(),
@@ -1836,7 +1902,7 @@ mod tests {
     }
 
     /// Frame `k` (0, 1, 2); in frame 2 the jet's slot 1 is empty.
-    fn frame(k: usize) -> Frame {
+    pub(crate) fn frame(k: usize) -> Frame {
         let kf = k as f64;
         let jet_ids = if k == 2 {
             vec![10, -1, 12]
@@ -2388,7 +2454,7 @@ mod tests {
     }
 
     /// `layouts()` with a third group wider than one chunk, and frame `k` of it.
-    fn wide() -> (Vec<GroupLayout>, impl Fn(usize) -> Frame) {
+    pub(crate) fn wide() -> (Vec<GroupLayout>, impl Fn(usize) -> Frame) {
         let n = CHUNK_SLOTS + 5;
         let mut l = layouts();
         l.push(GroupLayout {
@@ -2415,82 +2481,6 @@ mod tests {
             f
         };
         (l, f)
-    }
-
-    #[test]
-    fn joined_files_keep_every_frame_bit_for_bit() {
-        let dir = tempfile::tempdir().unwrap();
-        let (l, f) = wide();
-        for precision in [Precision::F32, Precision::F64] {
-            let m = meta(precision);
-            let write = |name: &str, ks: std::ops::Range<usize>, m: &FileMeta| {
-                let p = dir.path().join(name);
-                let mut w = H5mdWriter::create(&p, m, l.clone()).unwrap();
-                for k in ks {
-                    w.write_frame(&f(k)).unwrap();
-                }
-                w.finish().unwrap();
-                p
-            };
-            let whole = write("whole.h5", 0..4, &m);
-            let a = write("a.h5", 0..2, &m);
-            let b = write("b.h5", 2..3, &m);
-            // A segment stored at another deflate level is decoded and written again.
-            let other = FileMeta {
-                deflate_level: 1,
-                ..m.clone()
-            };
-            let b1 = write("b1.h5", 2..3, &other);
-            let own = dir.path().join("joined.h5");
-            let w = H5mdWriter::create(&own, &m, l.clone()).unwrap();
-            assert!(w.raw_copy_plan(&File::open(&a).unwrap()).is_some());
-            assert!(w.raw_copy_plan(&File::open(&b1).unwrap()).is_none());
-            drop(w);
-            let want = format!("{:?}", read_frames(&whole, &l).unwrap());
-            for second in [&b, &b1] {
-                let joined = dir.path().join("joined.h5");
-                let mut w = H5mdWriter::create(&joined, &m, l.clone()).unwrap();
-                w.append_file(&a, &l).unwrap();
-                w.append_file(second, &l).unwrap();
-                // The writer goes on after a join: the next frame follows the copied ones.
-                w.write_frame(&f(3)).unwrap();
-                w.finish().unwrap();
-                let got = format!("{:?}", read_frames(&joined, &l).unwrap());
-                assert!(got == want, "{precision:?}: the joined frames differ");
-                // The raw copy leaves the stored chunks as the segment had them.
-                let (ja, jw) = (File::open(&joined).unwrap(), File::open(&whole).unwrap());
-                for e in ["many/position", "many/id", "jet/angular_velocity"] {
-                    let d = |f: &File| f.dataset(&format!("particles/{e}/value")).unwrap();
-                    let (dj, dw) = (d(&ja), d(&jw));
-                    for k in 0..dw.num_chunks().unwrap() {
-                        let size = |d: &Dataset| d.chunk_info(k).map(|c| (c.offset, c.size));
-                        assert_eq!(size(&dj), size(&dw), "{e} chunk {k}");
-                    }
-                }
-            }
-            // The joined file's bytes do not depend on how the frames were split.
-            let b2 = write("b2.h5", 2..4, &m);
-            let join = |name: &str, parts: &[&PathBuf]| {
-                let p = dir.path().join(name);
-                let mut w = H5mdWriter::create(&p, &m, l.clone()).unwrap();
-                for part in parts {
-                    w.append_file(part, &l).unwrap();
-                }
-                w.finish().unwrap();
-                std::fs::read(p).unwrap()
-            };
-            assert!(join("one.h5", &[&whole]) == join("two.h5", &[&a, &b2]));
-            // Frames that do not follow the file's are refused, as `write_frame` refuses them.
-            let joined = dir.path().join("joined.h5");
-            let mut w = H5mdWriter::create(&joined, &m, l.clone()).unwrap();
-            w.append_file(&a, &l).unwrap();
-            match w.append_file(&a, &l) {
-                Err(H5mdError::Input { message, .. }) => {
-                    assert!(message.contains("does not increase"), "{message}");
-                }
-                other => panic!("{other:?}"),
-            }
-        }
     }
 
     #[test]

@@ -1,4 +1,5 @@
 pub mod checkpoint;
 pub mod fault;
 pub mod h5md;
+pub mod segment;
 pub mod telemetry;

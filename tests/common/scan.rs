@@ -130,8 +130,9 @@ pub fn scan_mcap(path: &Path) -> Result<Scan, String> {
 }
 
 /// The product files of a job directory: the joined `frames.h5` and
-/// `telemetry.mcap` of a finished job, else the segments written before it
-/// stopped.
+/// `telemetry.mcap` of a finished job (or of one that failed its health
+/// check), else the segments written before it stopped (of which the scans
+/// read the telemetry's).
 pub fn product_files(dir: &Path) -> Vec<PathBuf> {
     let joined = [dir.join("frames.h5"), dir.join("telemetry.mcap")];
     if joined.iter().all(|p| p.exists()) {
