@@ -116,6 +116,9 @@ fn cpu_clock(clock: libc::clockid_t) -> f64 {
     }
 }
 
+/// Wall-clock time between two progress reports of a running job (and one at its end).
+const PROGRESS_EVERY: std::time::Duration = std::time::Duration::from_millis(100);
+
 /// Everything the runner needs besides the job itself.
 pub struct RunContext<'a> {
     /// The job directory.
@@ -124,7 +127,8 @@ pub struct RunContext<'a> {
     pub id: &'a str,
     /// Set by a signal handler: write a checkpoint and stop.
     pub stop: &'a AtomicBool,
-    /// Report progress lines.
+    /// Report progress: the job, its step and its steps (at most every
+    /// 100 ms of wall-clock time, and at the end).
     pub progress: &'a (dyn Fn(&str, u64, u64) + Sync),
     /// Threads the job's steps run on (`None`: serially), while enough grains
     /// are active. The products are bit-identical whatever the pool; it is
@@ -600,6 +604,9 @@ fn run_job_dir(spec: &JobSpec, scene: &Scene, ctx: &RunContext) -> Result<Outcom
     };
     let mut out = Some(open(st.checkpointed_at)?);
     let mut last_checkpoint = std::time::Instant::now();
+    let mut last_progress = last_checkpoint
+        .checked_sub(PROGRESS_EVERY)
+        .unwrap_or(last_checkpoint);
     let mut known_energy: Option<(u64, Energy)> = None;
     let (mut dem_cpu, mut measure_cpu, mut pooled) = (0.0, 0.0, false);
     loop {
@@ -751,7 +758,10 @@ fn run_job_dir(spec: &JobSpec, scene: &Scene, ctx: &RunContext) -> Result<Outcom
             let _ = write_atomic(&dir.join("FAILED"), format!("{e}\n").as_bytes());
             return Err(e);
         }
-        (ctx.progress)(ctx.id, sys.step, steps);
+        if sys.step >= steps || last_progress.elapsed() >= PROGRESS_EVERY {
+            (ctx.progress)(ctx.id, sys.step, steps);
+            last_progress = std::time::Instant::now();
+        }
     }
     finish_products(dir, ctx.id, &st, scene, spec, &layouts)?;
     let sys = &st.system;

@@ -176,8 +176,8 @@ pub struct FileMeta {
     /// range for trajectories: higher levels cost time for little gain). The shuffle filter
     /// runs before it.
     pub deflate_level: u8,
-    /// Flush the file after every frame, so that a run that dies later leaves it readable
-    /// with every frame before. A file that is thrown away when its writer dies (a job's
+    /// Flush the file after every frame and table, so that a run that dies later leaves it
+    /// readable with every frame before. A file that is thrown away when its writer dies (a job's
     /// joined products, written to a temp file and renamed) does without: it is flushed
     /// when it is finished.
     pub flush_each_frame: bool,
@@ -945,7 +945,9 @@ impl H5mdWriter {
         ds.write_raw(&flat[..])?;
         let columns: Vec<&str> = table.columns.iter().map(String::as_str).collect();
         write_fixed_strings(&ds, "columns", &columns, false)?;
-        self.file.flush()?;
+        if self.flush_each_frame {
+            self.file.flush()?;
+        }
         Ok(())
     }
 
