@@ -19,13 +19,19 @@
 //! cargo bench --bench scaling -- --max-r 60    # skip the 512k-grain case
 //! cargo bench --bench scaling -- --steps 2000  # steps after the impact (default 5000)
 //! cargo bench --bench scaling -- --repeats 5   # rounds of every case (default 3)
+//! cargo bench --bench scaling -- --call-steps 250  # steps per call, as a job runs them
+//!                                              # (default 25); writes scaling-calls250.{md,csv}
 //! ```
 //!
 //! The rounds run every case in turn, so that a drift of the host's speed
 //! reaches all cases alike; the table gives the median of the rounds and,
 //! for the ratios (each taken within one round), their min–max too.
 //!
-//! Every case runs in calls of 25 steps (a job runs 250 between its samples).
+//! Every case runs in calls of 25 steps by default (a job runs 250 between
+//! its samples, `--call-steps 250`). The cruising block's owed moves are made
+//! at the end of every call, so shorter calls charge them more often. The
+//! active and cruising grain counts of a call are the means of its counts at
+//! its start and end.
 //! Times are wall-clock, one case at a time; a shared machine distorts them,
 //! and the host's speed drifts over minutes, so compare ratios of one pass
 //! with care.
@@ -49,11 +55,19 @@ fn main() {
         .skip(1)
         .filter(|a| a != "--bench")
         .collect();
-    const FLAGS: [&str; 5] = ["--steps", "--case", "--threads", "--max-r", "--repeats"];
+    const FLAGS: [&str; 6] = [
+        "--steps",
+        "--case",
+        "--threads",
+        "--max-r",
+        "--repeats",
+        "--call-steps",
+    ];
     const USAGE: &str =
-        "usage: cargo bench --bench scaling -- [--steps N] [--max-r R] [--repeats N] \
-                         (all cases, writes results/bench/scaling.{md,csv}), \
-                         or [--case R_JET --threads T --steps N] (one case, prints its CSV row)";
+        "usage: cargo bench --bench scaling -- [--steps N] [--max-r R] [--repeats N] [--call-steps N] \
+                         (all cases, writes results/bench/scaling.{md,csv}, or scaling-callsN.{md,csv} \
+                         for calls of N steps other than 25), \
+                         or [--case R_JET --threads T --steps N --call-steps N] (one case, prints its CSV row)";
     for pair in args.chunks(2) {
         if pair[0] == "--help" || pair[0] == "-h" {
             println!("{USAGE}");
@@ -77,9 +91,10 @@ fn main() {
             })
     };
     let steps = value("--steps").unwrap_or(5000.0) as u64;
+    let call = value("--call-steps").unwrap_or(CALL_STEPS as f64).max(1.0) as u64;
     if let Some(r) = value("--case") {
         let threads = value("--threads").unwrap_or(1.0) as usize;
-        case(r, threads, steps);
+        case(r, threads, steps, call);
         return;
     }
     let max_r = value("--max-r").unwrap_or(120.0);
@@ -107,6 +122,7 @@ fn main() {
             let out = Command::new(&exe)
                 .args(["--case", &r.to_string(), "--threads", &t.to_string()])
                 .args(["--steps", &steps.to_string()])
+                .args(["--call-steps", &call.to_string()])
                 .output()
                 .expect("run a case");
             assert!(
@@ -119,7 +135,7 @@ fn main() {
         }
         rounds.push(rows);
     }
-    report(&rounds, steps);
+    report(&rounds, steps, call);
 }
 
 /// One case's results, as the child prints them (one CSV line).
@@ -131,16 +147,17 @@ struct Row {
     dense_ns: f64,
     after_s: f64,
     active_share: f64,
+    contacts_per_active: f64,
     bytes_per_grain: f64,
     digest: String,
 }
 
 impl Row {
-    const HEADER: &'static str = "r_jet,threads,grains,free_ns_per_grain_step,dense_ns_per_grain_step,after_impact_s,active_share,bytes_per_grain,digest";
+    const HEADER: &'static str = "r_jet,threads,grains,free_ns_per_grain_step,dense_ns_per_grain_step,after_impact_s,active_share,contacts_per_active,bytes_per_grain,digest";
 
     fn parse(line: &str) -> Row {
         let f: Vec<&str> = line.split(',').collect();
-        assert_eq!(f.len(), 9, "bad case line {line:?}");
+        assert_eq!(f.len(), 10, "bad case line {line:?}");
         let num = |i: usize| f[i].parse::<f64>().unwrap();
         Row {
             r_jet: num(0),
@@ -150,14 +167,15 @@ impl Row {
             dense_ns: num(4),
             after_s: num(5),
             active_share: num(6),
-            bytes_per_grain: num(7),
-            digest: f[8].to_string(),
+            contacts_per_active: num(7),
+            bytes_per_grain: num(8),
+            digest: f[9].to_string(),
         }
     }
 
     fn csv(&self) -> String {
         format!(
-            "{},{},{},{:.3},{:.3},{:.4},{:.5},{:.1},{}",
+            "{},{},{},{:.3},{:.3},{:.4},{:.5},{:.4},{:.1},{}",
             self.r_jet,
             self.threads,
             self.grains,
@@ -165,6 +183,7 @@ impl Row {
             self.dense_ns,
             self.after_s,
             self.active_share,
+            self.contacts_per_active,
             self.bytes_per_grain,
             self.digest
         )
@@ -205,32 +224,49 @@ fn scene(r_jet: f64) -> System {
     sys
 }
 
-/// Steps per `run_on` call. A job runs in stretches between its samples
-/// (250 steps at the job defaults: a sample every 0.5 d/u0 at Δt = 0.002);
-/// this bench takes a tenth of that, so that the grain counts, taken at the
-/// start of each call, follow the growth of the active region closely. The
-/// cruising block's owed moves are made at the end of each call, so the
-/// bench charges them more often than a job does.
-const CHUNK: u64 = 25;
+/// Steps per `run_on` call by default. A job runs in stretches between its
+/// samples (250 steps at the job defaults: a sample every 0.5 d/u0 at
+/// Δt = 0.002); this bench takes a tenth of that unless told otherwise. The
+/// cruising block's owed moves are made at the end of each call, so short
+/// calls charge them more often than a job does.
+const CALL_STEPS: u64 = 25;
 
-/// Run `n` steps; (seconds, active grain-steps, cruising grain-steps). The
-/// counts are taken at the start of every chunk, for all its steps.
-fn run(sys: &mut System, n: u64, pool: Option<&rayon::ThreadPool>) -> (f64, f64, f64) {
-    let (mut active, mut cruising) = (0.0, 0.0);
-    let t = Instant::now();
-    let mut done = 0;
-    while done < n {
-        let k = CHUNK.min(n - done);
+/// Run `n` steps in calls of `call`; (seconds, active grain-steps, cruising
+/// grain-steps, contact-steps). A call's counts are the means of those at its
+/// start and end (read outside the timed calls).
+fn run(
+    sys: &mut System,
+    n: u64,
+    call: u64,
+    pool: Option<&rayon::ThreadPool>,
+) -> (f64, f64, f64, f64) {
+    let (mut active, mut cruising, mut contacts, mut secs) = (0.0, 0.0, 0.0, 0.0);
+    let counts = |sys: &System| {
         let c = sys.nlist.cruising();
-        cruising += (k as usize * c) as f64;
-        active += (k as usize * (sys.grains.len() - c)) as f64;
+        (
+            (sys.grains.len() - c) as f64,
+            c as f64,
+            sys.monitor.contacts as f64,
+        )
+    };
+    let mut done = 0;
+    let mut before = counts(sys);
+    while done < n {
+        let k = call.min(n - done);
+        let t = Instant::now();
         sys.run_on(k, pool);
+        secs += t.elapsed().as_secs_f64();
+        let after = counts(sys);
+        active += k as f64 * 0.5 * (before.0 + after.0);
+        cruising += k as f64 * 0.5 * (before.1 + after.1);
+        contacts += k as f64 * 0.5 * (before.2 + after.2);
+        before = after;
         done += k;
     }
-    (t.elapsed().as_secs_f64(), active, cruising)
+    (secs, active, cruising, contacts)
 }
 
-fn case(r_jet: f64, threads: usize, steps: u64) {
+fn case(r_jet: f64, threads: usize, steps: u64, call: u64) {
     let (rss0, _) = memory();
     let mut sys = scene(r_jet);
     let pool = (threads > 1).then(|| {
@@ -244,9 +280,9 @@ fn case(r_jet: f64, threads: usize, steps: u64) {
     // Before the impact (t < 0): the jet cruises; the first build forms the block.
     let before = ((-sys.time()) / sys.dt).floor() as u64;
     sys.run_on(1, pool);
-    let (t_free, _, free_gs) = run(&mut sys, before.saturating_sub(1), pool);
+    let (t_free, _, free_gs, _) = run(&mut sys, before.saturating_sub(1), call, pool);
     let free = t_free / free_gs.max(1.0);
-    let (t_after, active, cruising) = run(&mut sys, steps, pool);
+    let (t_after, active, cruising, contacts) = run(&mut sys, steps, call, pool);
     let dense = (t_after - cruising * free) / active.max(1.0);
     let (_, peak) = memory();
     let mut h = Sha256::new();
@@ -272,6 +308,7 @@ fn case(r_jet: f64, threads: usize, steps: u64) {
         dense_ns: dense * 1e9,
         after_s: t_after,
         active_share: active / (active + cruising),
+        contacts_per_active: contacts / active.max(1.0),
         bytes_per_grain: (peak - rss0) / grains as f64,
         digest,
     };
@@ -288,7 +325,7 @@ fn spread_text(v: &[f64], digits: usize) -> String {
     }
 }
 
-fn report(rounds: &[Vec<Row>], steps: u64) {
+fn report(rounds: &[Vec<Row>], steps: u64, call: u64) {
     let mut csv = format!("round,{}\n", Row::HEADER);
     for (q, rows) in rounds.iter().enumerate() {
         for r in rows {
@@ -305,10 +342,10 @@ fn report(rounds: &[Vec<Row>], steps: u64) {
         "# Scaling with the jet's width\n\n\
          `cargo bench --bench scaling` ({}, `PHYSICS_VERSION` {}). Frictionless bi-disperse jet, φ̃0 = 0.9, \
          grain count 8000 (R_jet/15)², exit box scaled with R_jet; {steps} steps (Δt = 0.002) after the impact. \
-         Calls of {CHUNK} steps. Wall-clock times, one case at a time, {} rounds of every case in turn: \
+         Calls of {call} steps (a call's grain counts: the means of those at its start and end). Wall-clock times, one case at a time, {} rounds of every case in turn: \
          medians, with the min–max over the rounds; a ratio is taken within each round.\n\n\
-         | R_jet | threads | grains | free flight (ns/grain-step) | dense (ns/grain-step) | dense ÷ smallest | after impact (s) | active share | peak memory (B/grain) | state digest |\n\
-         |---|---|---|---|---|---|---|---|---|---|\n",
+         | R_jet | threads | grains | free flight (ns/grain-step) | dense (ns/grain-step) | dense ÷ smallest | after impact (s) | active share | contacts per active grain | dense ÷ smallest, per contact | peak memory (B/grain) | state digest |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|\n",
         granjet::build_info::ENGINE_VERSION,
         granjet::PHYSICS_VERSION,
         rounds.len()
@@ -326,9 +363,17 @@ fn report(rounds: &[Vec<Row>], steps: u64) {
             .iter()
             .map(|rows| rows[i].dense_ns / rows[base].dense_ns)
             .collect();
+        // The same ratio per contact: the dense time over the contacts of the active grains.
+        let per_contact: Vec<f64> = rounds
+            .iter()
+            .map(|rows| {
+                let c = |r: &Row| r.dense_ns / r.contacts_per_active;
+                c(&rows[i]) / c(&rows[base])
+            })
+            .collect();
         writeln!(
             md,
-            "| {} | {} | {} | {} | {} | {} | {} | {:.1} % | {:.0} | `{}` |",
+            "| {} | {} | {} | {} | {} | {} | {} | {:.1} % | {:.2} | {} | {:.0} | `{}` |",
             r.r_jet,
             r.threads,
             r.grains,
@@ -337,8 +382,48 @@ fn report(rounds: &[Vec<Row>], steps: u64) {
             spread_text(&ratio, 2),
             spread_text(&field(i, |r| r.after_s), 2),
             100.0 * r.active_share,
+            r.contacts_per_active,
+            spread_text(&per_contact, 2),
             median(&field(i, |r| r.bytes_per_grain)),
             r.digest
+        )
+        .unwrap();
+    }
+    // The dense time against the contacts per active grain, over the one-thread cases
+    // (medians): a least-squares line `a + b · contacts`, a cost per active grain-step
+    // and one per contact-step, and how far each case lies from it.
+    let ones: Vec<(f64, f64, f64)> = (0..rounds[0].len())
+        .filter(|&i| rounds[0][i].threads == 1)
+        .map(|i| {
+            (
+                rounds[0][i].r_jet,
+                median(&field(i, |r| r.contacts_per_active)),
+                median(&field(i, |r| r.dense_ns)),
+            )
+        })
+        .collect();
+    if ones.len() >= 2 {
+        let n = ones.len() as f64;
+        let (mean_c, mean_d) = (
+            ones.iter().map(|o| o.1).sum::<f64>() / n,
+            ones.iter().map(|o| o.2).sum::<f64>() / n,
+        );
+        let b = ones
+            .iter()
+            .map(|o| (o.1 - mean_c) * (o.2 - mean_d))
+            .sum::<f64>()
+            / ones.iter().map(|o| (o.1 - mean_c).powi(2)).sum::<f64>();
+        let a = mean_d - b * mean_c;
+        let off: Vec<String> = ones
+            .iter()
+            .map(|&(r, c, d)| format!("{:+.1} % at R_jet = {r}", 100.0 * (d / (a + b * c) - 1.0)))
+            .collect();
+        writeln!(
+            md,
+            "\nThe dense time per active grain-step against the contacts per active grain (one thread, \
+             medians), fitted by least squares: **{a:.2} ns per active grain-step + {b:.2} ns per \
+             contact-step**; the cases lie {} of the line.",
+            off.join(", ")
         )
         .unwrap();
     }
@@ -375,9 +460,14 @@ fn report(rounds: &[Vec<Row>], steps: u64) {
         )
         .unwrap();
     }
+    let name = if call == CALL_STEPS {
+        "scaling".to_owned()
+    } else {
+        format!("scaling-calls{call}")
+    };
     std::fs::create_dir_all("results/bench").unwrap();
-    std::fs::write("results/bench/scaling.csv", csv).unwrap();
-    std::fs::write("results/bench/scaling.md", &md).unwrap();
+    std::fs::write(format!("results/bench/{name}.csv"), csv).unwrap();
+    std::fs::write(format!("results/bench/{name}.md"), &md).unwrap();
     print!("{md}");
-    eprintln!("wrote results/bench/scaling.md, results/bench/scaling.csv");
+    eprintln!("wrote results/bench/{name}.md, results/bench/{name}.csv");
 }
