@@ -262,7 +262,7 @@ const H5MD_VERSION: [i32; 2] = [1, 1];
 /// Spatial dimension.
 const DIM: usize = 2;
 /// Most slots in one chunk of a per-slot dataset.
-pub(crate) const CHUNK_SLOTS: usize = 16384;
+const CHUNK_SLOTS: usize = 16384;
 /// Frames per chunk of the `step` and `time` datasets.
 const CHUNK_FRAMES: usize = 1024;
 /// Rows of about this many values make one chunk of a table dataset.
@@ -456,12 +456,10 @@ struct GroupShape {
     extra: usize,
 }
 
-impl GroupShape {
-    /// Slots per chunk of the group's per-slot datasets, and chunks per row.
-    fn chunking(&self) -> (usize, usize) {
-        let per_chunk = self.slots.clamp(1, CHUNK_SLOTS);
-        (per_chunk, self.slots.div_ceil(per_chunk))
-    }
+/// Slots per chunk of the per-slot datasets of a group of `slots` slots, and chunks per row.
+fn chunking(slots: usize) -> (usize, usize) {
+    let per_chunk = slots.clamp(1, CHUNK_SLOTS);
+    (per_chunk, slots.div_ceil(per_chunk))
 }
 
 /// One frame as the file stores it: its step and time, and the encoded chunks of its rows
@@ -535,7 +533,7 @@ impl FrameEncoder {
     pub(crate) fn chunks_per_frame(&self) -> usize {
         self.groups
             .iter()
-            .map(|g| (3 + g.extra) * g.chunking().1)
+            .map(|g| (3 + g.extra) * chunking(g.slots).1)
             .sum()
     }
 
@@ -641,7 +639,7 @@ impl FrameEncoder {
         out.bytes.clear();
         let s = &mut self.scratch;
         for (g, data) in self.groups.iter().zip(&frame.groups) {
-            let (per_chunk, _) = g.chunking();
+            let (per_chunk, _) = chunking(g.slots);
             let ids = &data.id[..];
             push_row(out, &mut s.encoder, ids, -1, per_chunk)?;
             for values in [&data.position, &data.velocity] {
@@ -847,12 +845,12 @@ impl H5mdWriter {
         let (mut sizes, mut at) = (frame.sizes.iter(), 0);
         let short = || Fail::Input("an encoded frame has fewer chunks than the layout".into());
         for g in &self.groups {
-            let per_chunk = g.slots.clamp(1, CHUNK_SLOTS);
+            let (per_chunk, chunks) = chunking(g.slots);
             for (_, elem) in g.elements() {
                 elem.grow(row, &[frame.step], &[frame.time])?;
                 let mut offset = vec![0u64; elem.tail.len() + 1];
                 offset[0] = row as u64;
-                for j in 0..g.slots.div_ceil(per_chunk) {
+                for j in 0..chunks {
                     let size = *sizes.next().ok_or_else(short)? as usize;
                     let bytes = frame.bytes.get(at..at + size).ok_or_else(short)?;
                     offset[1] = (j * per_chunk) as u64;
@@ -1050,7 +1048,7 @@ impl Element {
         };
         let mut extents = vec![Extent::resizable(0), slot_extent];
         extents.extend(tail.iter().map(|&d| Extent::fixed(d)));
-        let mut chunk = vec![1, slots.clamp(1, CHUNK_SLOTS)];
+        let mut chunk = vec![1, chunking(slots).0];
         chunk.extend_from_slice(tail);
         let value = group
             .new_dataset_builder()

@@ -292,6 +292,7 @@ fn parse(bytes: &[u8], key: &[u8], chunks: usize) -> Result<Vec<EncodedFrame>, S
                 }
                 header = true;
             }
+            HEADER => return Err(format!("the record at byte {at} is a second header")),
             _ if !header => return Err("it does not start with a header record".into()),
             FRAME => {
                 let frame = (|| {
