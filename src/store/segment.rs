@@ -58,6 +58,7 @@ pub struct SegmentWriter {
     out: std::io::BufWriter<std::fs::File>,
     encoder: FrameEncoder,
     encoded: EncodedFrame,
+    /// The record being written, up to its chunks.
     record: Vec<u8>,
     frames: u64,
 }
@@ -97,25 +98,34 @@ impl SegmentWriter {
             frames: 0,
         };
         w.out.write_all(&MAGIC).map_err(|e| io(path, e))?;
-        let mut body = FORMAT_VERSION.to_le_bytes().to_vec();
-        body.extend_from_slice(&w.encoder.storage_key());
-        w.record(HEADER, |r| r.extend_from_slice(&body))?;
+        let key = w.encoder.storage_key();
+        let head = |r: &mut Vec<u8>| r.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+        write_record(&mut w.out, &mut w.record, HEADER, head, &key).map_err(|e| io(path, e))?;
         Ok(w)
     }
+}
 
-    /// Writes one record of `kind` whose body `body` appends.
-    fn record(&mut self, kind: u8, body: impl FnOnce(&mut Vec<u8>)) -> Result<(), H5mdError> {
-        let r = &mut self.record;
-        r.clear();
-        r.push(kind);
-        r.extend_from_slice(&[0; 8]);
-        body(r);
-        let len = (r.len() - 9) as u64;
-        r[1..9].copy_from_slice(&len.to_le_bytes());
-        let hash = xxhash_rust::xxh3::xxh3_64(r);
-        r.extend_from_slice(&hash.to_le_bytes());
-        self.out.write_all(r).map_err(|e| io(&self.path, e))
-    }
+/// Writes one record of `kind` to `out`: its body is what `head` appends to the buffer
+/// `buf`, then `tail` (written from where it is, not copied).
+fn write_record(
+    out: &mut impl Write,
+    buf: &mut Vec<u8>,
+    kind: u8,
+    head: impl FnOnce(&mut Vec<u8>),
+    tail: &[u8],
+) -> std::io::Result<()> {
+    buf.clear();
+    buf.push(kind);
+    buf.extend_from_slice(&[0; 8]);
+    head(buf);
+    let len = (buf.len() - 9 + tail.len()) as u64;
+    buf[1..9].copy_from_slice(&len.to_le_bytes());
+    let mut hash = xxhash_rust::xxh3::Xxh3::new();
+    hash.update(buf);
+    hash.update(tail);
+    out.write_all(buf)?;
+    out.write_all(tail)?;
+    out.write_all(&hash.digest().to_le_bytes())
 }
 
 impl FrameStore for SegmentWriter {
@@ -129,8 +139,8 @@ impl FrameStore for SegmentWriter {
         self.encoder
             .encode(frame, &mut self.encoded)
             .map_err(|e| e.at(&self.path))?;
-        let f = std::mem::take(&mut self.encoded);
-        let written = self.record(FRAME, |r| {
+        let f = &self.encoded;
+        let head = |r: &mut Vec<u8>| {
             r.extend_from_slice(&f.step.to_le_bytes());
             r.extend_from_slice(&f.time.to_le_bytes());
             let n = u32::try_from(f.sizes.len()).expect("a frame has fewer than 2^32 chunks");
@@ -138,10 +148,9 @@ impl FrameStore for SegmentWriter {
             for s in &f.sizes {
                 r.extend_from_slice(&s.to_le_bytes());
             }
-            r.extend_from_slice(&f.bytes);
-        });
-        self.encoded = f;
-        written?;
+        };
+        write_record(&mut self.out, &mut self.record, FRAME, head, &f.bytes)
+            .map_err(|e| io(&self.path, e))?;
         self.frames += 1;
         Ok(())
     }
@@ -159,8 +168,9 @@ impl FrameStore for SegmentWriter {
 
     /// Writes the end record and flushes the file (the caller syncs it).
     fn finish(mut self) -> Result<(), H5mdError> {
-        let frames = self.frames;
-        self.record(END, |r| r.extend_from_slice(&frames.to_le_bytes()))?;
+        let count = self.frames.to_le_bytes();
+        write_record(&mut self.out, &mut self.record, END, |_| {}, &count)
+            .map_err(|e| io(&self.path, e))?;
         let path = self.path;
         self.out
             .into_inner()
