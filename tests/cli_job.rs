@@ -285,7 +285,7 @@ fn threads_give_identical_products() {
     assert!(!out.join("frames.h5").exists(), "nothing run");
     let log = std::fs::read_to_string(outs[2].join("log.txt")).unwrap();
     assert!(
-        log.matches("(wall clock or signal)").count() > 10,
+        log.matches("(wall clock)").count() > 10,
         "wall-clock checkpoints were taken: {log}"
     );
     for other in &outs[1..] {

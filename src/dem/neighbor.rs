@@ -464,8 +464,11 @@ impl NeighborList {
 
         let n = grains.len();
         let nb0 = self.cruise.len as usize;
-        s.gone.clear();
-        s.gone.resize(n, false);
+        // All false between builds: only the entries of `remove` are set,
+        // and cleared again once read (not a pass over every grain).
+        if s.gone.len() < n {
+            s.gone.resize(n, false);
+        }
         for &k in remove {
             s.gone[k as usize] = true;
         }
@@ -663,6 +666,9 @@ impl NeighborList {
                 .unwrap_or(s.keep.len());
         s.active
             .extend((nb0..n).filter(|&k| !s.gone[k]).map(|k| k as u32));
+        for &k in remove {
+            s.gone[k as usize] = false;
+        }
 
         // 4. Stable counting sort of the active grains by cell.
         let grid = Grid::new(&bounds, h);
@@ -744,29 +750,46 @@ impl NeighborList {
         //    by the lower one (a counting sort), then looked up pair by pair.
         self.xi.clear();
         if keep_history {
+            // Entries before `first_lost` kept their index; the others' new
+            // indices are in `new_of`, from `first_lost` on (MAX: gone). Only
+            // the grains from the first changed entry on are visited, not the
+            // whole block.
+            let base = first_lost;
             s.new_of.clear();
-            s.new_of.resize(n, u32::MAX);
-            for (k, v) in s.new_of[..first_lost].iter_mut().enumerate() {
-                *v = k as u32;
-            }
+            s.new_of.resize(n - base, u32::MAX);
             for (q, &k) in s.tail.iter().enumerate() {
-                s.new_of[k as usize] = (first_lost + q) as u32;
+                s.new_of[k as usize - base] = (base + q) as u32;
             }
-            let n_new = grains.len();
-            s.count.clear();
-            s.count.resize(n_new + 1, 0);
+            let new_of = &s.new_of;
+            let new = |k: u32| {
+                if (k as usize) < base {
+                    k
+                } else {
+                    new_of[k as usize - base]
+                }
+            };
             let mut w = 0;
+            let mut lo0 = u32::MAX;
             for q in 0..s.old.len() {
                 let ([a, b], x) = s.old[q];
-                let (a, b) = (s.new_of[a as usize], s.new_of[b as usize]);
+                let (a, b) = (new(a), new(b));
                 if a != u32::MAX && b != u32::MAX {
                     s.old[w] = ([a.min(b), a.max(b)], x);
-                    s.count[a.min(b) as usize + 1] += 1;
+                    lo0 = lo0.min(a.min(b));
                     w += 1;
                 }
             }
             s.old.truncate(w);
-            for k in 0..n_new {
+            // Counting sort by the lower grain, over the lower grains' range
+            // `lo0..` only.
+            let n_new = grains.len();
+            let lo0 = (lo0 as usize).min(n_new);
+            s.count.clear();
+            s.count.resize(n_new - lo0 + 1, 0);
+            for &([lo, _], _) in &s.old {
+                s.count[lo as usize - lo0 + 1] += 1;
+            }
+            for k in 0..n_new - lo0 {
                 s.count[k + 1] += s.count[k];
             }
             s.start.clear();
@@ -774,14 +797,17 @@ impl NeighborList {
             s.by_low.clear();
             s.by_low.resize(w, (0, 0.0));
             for &([lo, hi], x) in &s.old {
-                let slot = &mut s.count[lo as usize];
+                let slot = &mut s.count[lo as usize - lo0];
                 s.by_low[*slot as usize] = (hi, x);
                 *slot += 1;
             }
             let (start, by_low) = (&s.start, &s.by_low);
             let find = |&[i, j]: &[u32; 2]| {
-                let (lo, hi) = (i.min(j), i.max(j));
-                by_low[start[lo as usize] as usize..start[lo as usize + 1] as usize]
+                let (lo, hi) = (i.min(j) as usize, i.max(j));
+                if lo < lo0 {
+                    return 0.0;
+                }
+                by_low[start[lo - lo0] as usize..start[lo - lo0 + 1] as usize]
                     .iter()
                     .find(|e| e.0 == hi)
                     .map_or(0.0, |e| e.1)

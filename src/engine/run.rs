@@ -699,8 +699,12 @@ fn run_job_dir(spec: &JobSpec, scene: &Scene, ctx: &RunContext) -> Result<Outcom
                     path.display(),
                     if scheduled {
                         ""
+                    } else if stopping {
+                        " (signal)"
+                    } else if wall_due {
+                        " (wall clock)"
                     } else {
-                        " (wall clock or signal)"
+                        " (the end: a failed join resumes from it)"
                     }
                 ),
             );
