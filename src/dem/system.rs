@@ -1071,22 +1071,23 @@ impl System {
             }
         }
         let fric = self.frictional();
-        for (p, pr) in self.nlist.pairs.iter().enumerate() {
-            let (i, j) = (pr[0] as usize, pr[1] as usize);
-            let (s, d2) = (g.radius[i] + g.radius[j], (g.pos[i] - g.pos[j]).norm2());
-            // Most listed pairs do not touch. `delta > 0` needs sqrt(d2) < s, so d2 < s²,
-            // which the test below never refutes (it allows more than the rounding of s²):
-            // the pairs it gives 0 have delta <= 0 (or NaN) in the full form.
-            let delta = if d2 < s * s * (1.0 + 1e-12) {
-                s - d2.sqrt()
-            } else {
-                0.0
-            };
+        let w = &mut self.work;
+        w.reach
+            .prepare(&self.nlist.pairs, self.nlist.edits(), &g.radius, 1);
+        let k = Kinematics {
+            pos: &g.pos,
+            vel: &g.vel,
+            rad: &g.radius,
+            omega: &g.omega,
+        };
+        let xi = &self.nlist.xi;
+        let span = w.reach.span(0);
+        sweep::overlaps(&self.nlist.pairs, span, &k, &mut w.touching, |p, delta| {
+            // `find`'s test passes a pair whose `sqrt` rounds up to the reach, and a NaN one.
             if delta > 0.0 {
-                let xi = if fric { self.nlist.xi[p] } else { 0.0 };
-                e.contacts += stored_energy(&law, delta, xi);
+                e.contacts += stored_energy(&law, delta, if fric { xi[p] } else { 0.0 });
             }
-        }
+        });
         if let Some(plane) = self.plane {
             for k in 0..g.len() {
                 let delta = g.radius[k] - (g.pos[k] - plane.point).dot(plane.normal);

@@ -580,7 +580,7 @@ fn run_job_dir(spec: &JobSpec, scene: &Scene, ctx: &RunContext) -> Result<Outcom
     let open = |k: u64| -> Result<(FrameSink, TelemetryWriter)> {
         let f = segment::sink(segment(dir, "frames", k), seg_meta.clone(), layouts.clone())
             .map_err(h5_at("create the frames segment"))?;
-        let t = TelemetryWriter::create(&segment(dir, "telemetry", k))
+        let t = TelemetryWriter::create_segment(&segment(dir, "telemetry", k))
             .map_err(tel_at("create the telemetry segment"))?;
         Ok((f, t))
     };

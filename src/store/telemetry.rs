@@ -30,12 +30,14 @@
 //! [`TelemetryWriter`] writes one segment, [`read_all`] reads one back, and [`join`] joins
 //! segments into one file. Message sequence numbers count per channel from 0 in every file,
 //! so joining segments gives the very bytes of a single file written with all the messages.
+//! A job's segments ([`TelemetryWriter::create_segment`]) store their chunks uncompressed:
+//! only the join reads them, and it compresses the file it writes.
 //!
 //! # Determinism
 //!
 //! The same calls give byte-identical files: no clock value is written anywhere; the four
 //! schemas and channels are registered up front in a fixed order (ids 1 to 4); and chunks are
-//! compressed with zstd at level 3 on the calling thread (`compression_threads = 0`; mcap's
+//! compressed (but a segment's) with zstd at level 3 on the calling thread (`compression_threads = 0`; mcap's
 //! default starts zstd worker threads, one per physical CPU, outside rayon's pool). Single-
 //! threaded zstd output depends only on the input bytes, the level and the zstd version, which
 //! Cargo.lock fixes. Chunks close at a fixed uncompressed size (768 KiB), a function of the
@@ -256,11 +258,13 @@ pub fn schemas() -> Vec<(&'static str, &'static str)> {
 
 /// The writer's options; every one that shapes the bytes is spelled out, none left to a
 /// library default.
-fn write_options() -> WriteOptions {
+/// The writer's options; `compression` of the chunks: zstd for a file that stays, none for
+/// a segment (which only the join reads, decompressing what it compressed).
+fn write_options(compression: Option<Compression>) -> WriteOptions {
     WriteOptions::new()
         .profile("")
         .library(concat!("granjet-", env!("CARGO_PKG_VERSION")))
-        .compression(Some(Compression::Zstd))
+        .compression(compression)
         .compression_level(3)
         .compression_threads(0)
         .use_chunks(true)
@@ -317,9 +321,20 @@ pub struct TelemetryWriter {
 }
 
 impl TelemetryWriter {
-    /// Create (truncate) one segment file; registers the four schemas and channels up front
-    /// in a fixed order.
+    /// Create (truncate) a telemetry file, its chunks compressed (zstd, level 3); registers
+    /// the four schemas and channels up front in a fixed order.
     pub fn create(path: &Path) -> Result<Self, TelemetryError> {
+        Self::create_with(path, Some(Compression::Zstd))
+    }
+
+    /// Create (truncate) a job's segment file, as [`create`](Self::create) but with its
+    /// chunks stored uncompressed: [`join`] reads every segment back and compresses the
+    /// joined file, so compressing a segment would be work thrown away.
+    pub fn create_segment(path: &Path) -> Result<Self, TelemetryError> {
+        Self::create_with(path, None)
+    }
+
+    fn create_with(path: &Path, compression: Option<Compression>) -> Result<Self, TelemetryError> {
         // Read access too: `finish` reads the summary back to put it in order.
         let file = OpenOptions::new()
             .read(true)
@@ -328,7 +343,7 @@ impl TelemetryWriter {
             .truncate(true)
             .open(path)
             .map_err(io_err(path))?;
-        let mut writer = write_options()
+        let mut writer = write_options(compression)
             .create(BufWriter::new(file))
             .map_err(mcap_err(path))?;
         let mut channels = [0u16; 4];

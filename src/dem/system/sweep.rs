@@ -200,6 +200,26 @@ pub(super) fn find<T: Tangential>(
     t.len = portable::find::<T>(pairs, r, done, len, k, xi, t);
 }
 
+/// The overlap `δ = (Ri + Rj) − |d|` of every touching pair of `pairs`
+/// (numbers `r`), as `f(p, δ)` in list order: the pairs that [`find`]
+/// takes, by the law's touch test, with no history touched (a diagnostic
+/// pass: the energy's, between steps).
+pub(super) fn overlaps(
+    pairs: &[[u32; 2]],
+    r: Span<'_>,
+    k: &Kinematics<'_>,
+    t: &mut Touching,
+    mut f: impl FnMut(usize, Real),
+) {
+    find::<contact::NoFriction>(pairs, r, k, &mut [], t);
+    for &p in t.entries() {
+        let p = p as usize;
+        let [i, j] = pairs[p];
+        let d2 = (k.pos[i as usize] - k.pos[j as usize]).norm2();
+        f(p, r.reach[p] - d2.sqrt());
+    }
+}
+
 /// Passes 2 and 3: the law for the touching pairs `t` (entries that
 /// [`find`] wrote, in order: [`Touching::entries`] or a run of them),
 /// advancing their histories, the forces and torques into `out`, pair by
