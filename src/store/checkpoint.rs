@@ -304,9 +304,10 @@ impl CheckpointDir {
         }
         sync_dir(&self.dir)?;
 
-        // Retention: keep the new checkpoint and the newest one older than it.
+        // Retention: keep the new checkpoint and the newest one older than it. The removals
+        // are not synced: one undone by a crash leaves an older checkpoint, which loading
+        // passes over and the next write removes again.
         let mut older_kept = 0;
-        let mut removed = false;
         for (step, path) in self.list_steps()?.into_iter().rev() {
             let keep = if step == header.step {
                 true
@@ -318,14 +319,11 @@ impl CheckpointDir {
             };
             if !keep {
                 match fs::remove_file(&path) {
-                    Ok(()) => removed = true,
+                    Ok(()) => {}
                     Err(e) if e.kind() == io::ErrorKind::NotFound => {}
                     Err(source) => return Err(io_err(&path, source)),
                 }
             }
-        }
-        if removed {
-            sync_dir(&self.dir)?;
         }
         Ok(final_path)
     }

@@ -927,11 +927,11 @@ impl H5mdWriter {
     fn write_table_unchecked(&mut self, table: &Table) -> R<()> {
         let (rows, cols) = (table.rows.len(), table.columns.len());
         let flat: Vec<f64> = table.rows.iter().flatten().copied().collect();
+        let chunk_rows = (CHUNK_TABLE_VALUES / cols).clamp(1, rows.max(1));
         let mut builder = self.observables.new_dataset_builder().empty::<f64>();
         builder = if rows == 0 {
             builder.no_chunk()
         } else {
-            let chunk_rows = (CHUNK_TABLE_VALUES / cols).clamp(1, rows);
             builder
                 .chunk(vec![chunk_rows, cols])
                 .shuffle()
@@ -940,7 +940,17 @@ impl H5mdWriter {
         let ds = builder
             .shape(vec![rows, cols])
             .create(table.name.as_str())?;
-        ds.write_raw(&flat[..])?;
+        if rows > 0 {
+            // Chunk by chunk through the frames' encoder, stored whole, as the dataset's
+            // filters would store them (HDF5's own pipeline took some 40 MB/s here); the last
+            // chunk is filled up with zeros, as HDF5 fills an edge chunk.
+            let chunk_values = chunk_rows * cols;
+            let encoder = &mut self.encoder.scratch.encoder;
+            for (c, values) in flat.chunks(chunk_values).enumerate() {
+                let bytes = encoder.encode(values, 0.0, chunk_values)?;
+                write_chunk(&ds, &[(c * chunk_rows) as u64, 0], 0, bytes)?;
+            }
+        }
         let columns: Vec<&str> = table.columns.iter().map(String::as_str).collect();
         write_fixed_strings(&ds, "columns", &columns, false)?;
         if self.flush_each_frame {
@@ -2206,6 +2216,45 @@ pub(crate) mod tests {
         std::thread::sleep(std::time::Duration::from_millis(1100));
         write_file(&b, Precision::F64);
         assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+    }
+
+    /// A table of several chunks and an edge chunk, stored by the writer's own encoder,
+    /// declares HDF5's shuffle and deflate filters and reads back exactly through them.
+    #[test]
+    fn a_table_of_several_chunks_reads_back_through_the_filters() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("long.h5");
+        let cols = 7;
+        let rows = 2 * (CHUNK_TABLE_VALUES / cols) + 5;
+        let table = Table {
+            name: "long".to_owned(),
+            columns: (0..cols).map(|c| format!("c{c}")).collect(),
+            rows: (0..rows)
+                .map(|r| {
+                    (0..cols)
+                        .map(|c| (r * cols + c) as f64 * 0.37 - 1e3)
+                        .collect()
+                })
+                .collect(),
+        };
+        let mut w = H5mdWriter::create(&path, &meta(Precision::F64), layouts()).unwrap();
+        w.write_table(&table).unwrap();
+        w.finish().unwrap();
+
+        let file = File::open(&path).unwrap();
+        let ds = file.dataset("observables/long").unwrap();
+        assert_eq!(ds.shape(), vec![rows, cols]);
+        assert_eq!(ds.chunk(), Some(vec![CHUNK_TABLE_VALUES / cols, cols]));
+        let level = meta(Precision::F64).deflate_level;
+        assert_eq!(
+            ds.filters(),
+            vec![
+                hdf5::filters::Filter::Shuffle,
+                hdf5::filters::Filter::Deflate(level)
+            ]
+        );
+        let flat: Vec<f64> = table.rows.iter().flatten().copied().collect();
+        assert_eq!(ds.read_raw::<f64>().unwrap(), flat);
     }
 
     #[test]
