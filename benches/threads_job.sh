@@ -54,7 +54,9 @@ for r in $(seq 1 "$REPEATS"); do
         die "round $r: the products differ between 1 and 2 threads"
 done
 
-python3 - "$rows" "$JOB" "$REPEATS" "$(git describe --always --dirty 2>/dev/null || echo unknown)" >"$RESULTS.md" <<'PY'
+# The engine's version as the binary reports it (the tree may have changed since its build).
+rev=$("$GRANJET" --version | awk '{print $2}')
+python3 - "$rows" "$JOB" "$REPEATS" "$rev" >"$RESULTS.md" <<'PY'
 import statistics, sys
 rows = [l.split() for l in open(sys.argv[1])]
 job, repeats, rev = sys.argv[2], int(sys.argv[3]), sys.argv[4]

@@ -206,8 +206,8 @@ fn plan_estimates_the_wall_time_of_jobs_run_at_once() {
         )),
         "{out}"
     );
-    // Two threads: every job is above 512k grains, 1.03x.
-    let threaded = makespan(costs.iter().map(|k| k.seconds() / 1.03), 2);
+    // Two threads: every job is above 512k grains, 1.2x.
+    let threaded = makespan(costs.iter().map(|k| k.seconds() / 1.2), 2);
     let out = plan(&["--jobs", "2", "--threads", "2"]);
     assert!(
         out.contains(&format!("{} of wall time on 4 cores", human(threaded))),

@@ -13,14 +13,16 @@ pub const GRAIN_STEPS_PER_SECOND_FRICTIONLESS: f64 = 1.9e8;
 pub const GRAIN_STEPS_PER_SECOND_FRICTIONAL: f64 = 1.06e8;
 
 /// The two-thread speed-up of a whole job, and the grains at the start from
-/// which it applies, as measured: 1.03× for the 512 529-grain job
-/// `campaigns/jobs/wide.toml` (`benches/threads_job.sh`,
-/// `results/bench/threads_job.md`: frames, telemetry, checkpoints and the
-/// in-job measurement as a job runs them). Smaller jobs get none: the DEM
-/// core alone gains 1.11× at 128 000 grains and 1.36× at 512 000 (the
-/// scaling bench), and a whole job less than its DEM core. More than two
-/// threads were not measured: they count as two.
-pub const THREAD_SPEEDUP: (usize, f64) = (512_000, 1.03);
+/// which it applies, as measured on the 512 529-grain jet (`benches/threads_job.sh`:
+/// frames, telemetry, checkpoints and the in-job measurement as a job runs them):
+/// 1.23× for 40 d/u0 after the impact (`campaigns/jobs/wide.toml`,
+/// `results/bench/threads_job.md`) and 1.44× for 120 (`wide-long.toml`,
+/// `results/bench/threads_job_long.md`), as the pile grows. The estimate takes
+/// the shorter job's, rounded down: it errs on the slow side. Smaller jobs get
+/// none: the DEM core alone gains 1.08× at 128 000 grains (the scaling bench),
+/// and a whole job less than its DEM core. More than two threads were not
+/// measured: they count as two.
+pub const THREAD_SPEEDUP: (usize, f64) = (512_000, 1.2);
 
 /// The size of a job.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -142,10 +144,10 @@ mod tests {
         };
         assert_eq!(job(8067).speedup(2), 1.0);
         assert_eq!(job(511_999).speedup(2), 1.0);
-        assert_eq!(job(512_529).speedup(2), 1.03);
-        assert_eq!(job(600_000).speedup(4), 1.03);
+        assert_eq!(job(512_529).speedup(2), 1.2);
+        assert_eq!(job(600_000).speedup(4), 1.2);
         assert_eq!(job(600_000).speedup(1), 1.0);
         let j = job(512_529);
-        assert!((j.seconds_on(2) * 1.03 - j.seconds()).abs() < 1e-9 * j.seconds());
+        assert!((j.seconds_on(2) * 1.2 - j.seconds()).abs() < 1e-9 * j.seconds());
     }
 }
