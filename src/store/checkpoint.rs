@@ -241,7 +241,9 @@ impl CheckpointDir {
 
     /// Write `state` as the checkpoint of `step`: encode, write to a temp file in the same
     /// directory, fsync it, rename to its final name `ckpt-<step zero-padded to 12
-    /// digits>.bin`, fsync the directory; then delete all but the two newest checkpoints.
+    /// digits>.bin`, fsync the directory; then delete all but the two newest checkpoints
+    /// (not synced: a removal that a crash undoes leaves an older checkpoint, which loading
+    /// passes over and the next write removes).
     /// Creates the directory if needed. Returns the final path.
     ///
     /// The checkpoint just written always survives: "the two newest" are it and the newest
@@ -304,9 +306,7 @@ impl CheckpointDir {
         }
         sync_dir(&self.dir)?;
 
-        // Retention: keep the new checkpoint and the newest one older than it. The removals
-        // are not synced: one undone by a crash leaves an older checkpoint, which loading
-        // passes over and the next write removes again.
+        // Retention: keep the new checkpoint and the newest one older than it (unsynced).
         let mut older_kept = 0;
         for (step, path) in self.list_steps()?.into_iter().rev() {
             let keep = if step == header.step {
@@ -489,7 +489,7 @@ fn write_synced(path: &Path, bytes: &[u8]) -> Result<(), CheckpointError> {
     file.sync_all().map_err(|source| io_err(path, source))
 }
 
-/// Fsync a directory so that a rename or removal in it is durable. Only Unix lets a
+/// Fsync a directory so that a rename in it is durable. Only Unix lets a
 /// directory be opened and synced; elsewhere this does nothing.
 fn sync_dir(dir: &Path) -> Result<(), CheckpointError> {
     #[cfg(unix)]
