@@ -1258,9 +1258,10 @@ impl PanelB {
 
     /// Moves the legend to the corner where it covers the fewest points
     /// (the requested corner wins ties; the inset's corner is avoided).
-    /// `plot_px` is the approximate plotting-area size, `font` the legend
-    /// font size in pixels.
-    fn place_legend(&mut self, plot_px: (f64, f64), font: f64) -> Option<(f64, f64)> {
+    /// `plot_px` is the approximate plotting-area size, `s` the panel's
+    /// scale (`plot::panel_scale`). Returns the legend's width and height
+    /// as fractions of the plotting area.
+    fn place_legend(&mut self, plot_px: (f64, f64), s: f64) -> Option<(f64, f64)> {
         let pref = self.panel.legend?;
         let labels: Vec<&str> = self
             .series
@@ -1271,9 +1272,10 @@ impl PanelB {
         if labels.is_empty() {
             return None;
         }
-        let chars = labels.iter().map(|l| l.chars().count()).max().unwrap_or(0) as f64;
-        let fw = ((chars * 0.6 * font + 3.5 * font) / plot_px.0).min(0.95);
-        let fh = ((labels.len() as f64 * 1.25 * font + 1.5 * font) / plot_px.1).min(0.95);
+        // The box as drawn, and the 5 px plotters keeps from the edges.
+        let (w, h) = plot::legend_box(&labels, s)?;
+        let fw = ((w + 5.0) / plot_px.0).min(0.95);
+        let fh = ((h + 5.0) / plot_px.1).min(0.95);
         let (pts, xr, yr) = self.frame()?;
         let inset_corner = self
             .inset
@@ -1337,8 +1339,8 @@ impl PanelB {
     fn finish(mut self, csv: &mut String, cell_px: (f64, f64)) -> Panel {
         self.fit_ranges_to_data();
         self.snap_log_ranges();
-        let s = (cell_px.0 / 600.0).min(cell_px.1 / 450.0).clamp(0.55, 3.0);
-        let legend = self.place_legend((cell_px.0 * 0.8, cell_px.1 * 0.7), 16.0 * s);
+        let s = plot::panel_scale(cell_px.0, cell_px.1);
+        let legend = self.place_legend((cell_px.0 * 0.8, cell_px.1 * 0.7), s);
         self.place_inset(legend);
         let mut p = self.panel;
         for (name, s) in &self.series {
@@ -2998,7 +3000,7 @@ mod tests {
             p.inset = Some(Box::new(ins));
             p.panel.inset_corner = asked;
             p.panel.legend = Some(legend);
-            let size = p.place_legend((600.0, 450.0), 16.0);
+            let size = p.place_legend((600.0, 450.0), 1.0);
             p.place_inset(size);
             let (pts, xr, yr) = p.frame().unwrap();
             let (l, c) = (p.panel.legend.unwrap(), p.panel.inset_corner);

@@ -30,7 +30,7 @@ use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::drawing::{DrawingArea, IntoDrawingArea};
 use plotters::element::{
-    Circle, Cross, EmptyElement, PathElement, Rectangle, Text, TriangleMarker,
+    Circle, Cross, EmptyElement, MultiLineText, PathElement, Rectangle, Text, TriangleMarker,
 };
 use plotters::series::{DashedLineSeries, LineSeries};
 use plotters::style::text_anchor::{HPos, Pos, VPos};
@@ -483,6 +483,40 @@ fn font(size: f64) -> TextStyle<'static> {
     .color(&BLACK)
 }
 
+/// The scale of a panel of `w` × `h` pixels: its sizes are those of a
+/// 600 × 450 panel times this.
+pub(crate) fn panel_scale(w: f64, h: f64) -> f64 {
+    (w / 600.0).min(h / 450.0).clamp(0.55, 3.0)
+}
+
+/// Width and height in pixels of the legend box that a panel of scale `s`
+/// ([`panel_scale`]) draws for `labels` (laid out as plotters lays out
+/// series labels: the text block, the glyph area and a margin on each side),
+/// or `None` if the embedded font cannot be used.
+pub(crate) fn legend_box(labels: &[&str], s: f64) -> Option<(f64, f64)> {
+    ensure_font().ok()?;
+    let m = Metrics::at_scale(s);
+    let style = font(m.legend);
+    let mut text = MultiLineText::<_, &str>::new((0, 0), &style);
+    for l in labels {
+        text.push_line(*l);
+    }
+    let (w, h) = text.estimate_dimension().ok()?;
+    let (margin, glyphs) = legend_spacing(&m);
+    Some((
+        f64::from(w + glyphs + 2 * margin),
+        f64::from(h + 2 * margin),
+    ))
+}
+
+/// A legend's margin and glyph area, in pixels (as drawn).
+fn legend_spacing(m: &Metrics) -> (i32, i32) {
+    (
+        (m.pad * 0.8).round() as i32,
+        (m.legend * 2.2).round() as i32,
+    )
+}
+
 /// Sizes in pixels for one panel.
 #[derive(Clone, Copy, Debug)]
 struct Metrics {
@@ -497,7 +531,11 @@ struct Metrics {
 
 impl Metrics {
     fn for_panel(w: u32, h: u32) -> Self {
-        let s = (w as f64 / 600.0).min(h as f64 / 450.0).clamp(0.55, 3.0);
+        Metrics::at_scale(panel_scale(w as f64, h as f64))
+    }
+
+    /// The sizes of a 600 × 450 panel, times `s`.
+    fn at_scale(s: f64) -> Self {
         Metrics {
             title: 21.0 * s,
             label: 19.0 * s,
@@ -643,6 +681,35 @@ fn layout_for<DB: DrawingBackend>(
     }
 }
 
+/// How many of a log axis's labelled decades to step over so that their
+/// labels, a tick font's size apart, fit in `width` pixels (1 on a linear
+/// axis, or when they fit).
+fn decade_stride<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    ax: &Axis,
+    n: usize,
+    width: u32,
+    m: &Metrics,
+) -> usize {
+    if !ax.log {
+        return 1;
+    }
+    let tick_font = font(m.tick);
+    let f = ax.formatter(n, 1);
+    let need: f64 = ax
+        .key_points(n)
+        .iter()
+        .map(f)
+        .filter(|l| !l.is_empty())
+        .map(|l| {
+            area.estimate_text_size(&l, &tick_font)
+                .map_or(0.0, |d| d.0 as f64)
+                + m.tick
+        })
+        .sum();
+    ((need / f64::from(width.max(1))).ceil() as usize).max(1)
+}
+
 /// Draws `text` centred in a strip at the top of `area`; returns the rest.
 fn with_title<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
@@ -731,12 +798,13 @@ impl Axis {
     }
 
     fn labels(&self, n: usize) -> Vec<String> {
-        let f = self.formatter(n);
+        let f = self.formatter(n, 1);
         self.key_points(n).iter().map(f).collect()
     }
 
-    /// Tick label formatter for up to `n` ticks.
-    fn formatter(&self, n: usize) -> impl Fn(&f64) -> String + 'static {
+    /// Tick label formatter for up to `n` ticks; on a log axis, only every
+    /// `every`-th labelled decade keeps its label, counted from the top.
+    fn formatter(&self, n: usize, every: usize) -> impl Fn(&f64) -> String + 'static {
         let kp = self.key_points(n);
         let log = self.log;
         let step = if kp.len() >= 2 {
@@ -748,21 +816,25 @@ impl Axis {
         let (e_lo, e_hi) = (self.lo.log10().floor(), self.hi.log10().ceil());
         let plain_decades = e_lo >= -3.0 && e_hi <= 4.0;
         let decades = (self.hi / self.lo).log10();
+        let decade = |v: f64| {
+            let e = v.log10();
+            let er = e.round();
+            ((e - er).abs() < 1e-6).then_some(er)
+        };
+        let mut labelled: Vec<f64> = kp.iter().filter_map(|&v| decade(v)).collect();
+        labelled.reverse();
+        let kept: Vec<f64> = labelled.into_iter().step_by(every.max(1)).collect();
         move |v: &f64| {
             let v = *v;
             if log {
-                let e = v.log10();
-                let er = e.round();
-                if (e - er).abs() < 1e-6 {
-                    if plain_decades {
+                match decade(v) {
+                    Some(er) if !kept.contains(&er) => String::new(),
+                    Some(er) if plain_decades => {
                         fmt_plain(10f64.powi(er as i32), (-er).max(0.0) as usize)
-                    } else {
-                        format!("10{}", superscript(er as i32))
                     }
-                } else if decades < 1.0 {
-                    fmt_general(v)
-                } else {
-                    String::new()
+                    Some(er) => format!("10{}", superscript(er as i32)),
+                    None if decades < 1.0 => fmt_general(v),
+                    None => String::new(),
                 }
             } else {
                 fmt_linear(v, step, big)
@@ -1025,8 +1097,12 @@ fn draw_series_panel<DB: DrawingBackend>(
     let ax = make_axis(p.x_range, xb.0, p.x_log, false);
     let ay = make_axis(p.y_range, yb.0, p.y_log, sticky);
     let layout = layout_for(area, p, &ay, m);
-    let xf = ax.formatter(layout.nx);
-    let yf = ay.formatter(layout.ny);
+    let width = area
+        .dim_in_pixel()
+        .0
+        .saturating_sub(layout.left + layout.right);
+    let xf = ax.formatter(layout.nx, decade_stride(area, &ax, layout.nx, width, m));
+    let yf = ay.formatter(layout.ny, 1);
     let mut builder = chart_builder(area, &layout);
     let bx = (ax.lo, ax.hi);
     let by = (ay.lo, ay.hi);
@@ -1402,8 +1478,8 @@ where
                 Corner::LowerLeft => SeriesLabelPosition::LowerLeft,
                 Corner::LowerRight => SeriesLabelPosition::LowerRight,
             })
-            .margin((m.pad * 0.8).round() as i32)
-            .legend_area_size((m.legend * 2.2).round() as i32)
+            .margin(legend_spacing(m).0)
+            .legend_area_size(legend_spacing(m).1)
             .label_font(font(m.legend))
             .background_style(WHITE.mix(0.9))
             .border_style(RGBColor(110, 110, 110))
@@ -1517,8 +1593,8 @@ fn draw_scene_panel<DB: DrawingBackend>(
         hi: cy + ph / scale / 2.0,
         log: false,
     };
-    let xf = ax.formatter(layout.nx);
-    let yf = ay.formatter(layout.ny);
+    let xf = ax.formatter(layout.nx, 1);
+    let yf = ay.formatter(layout.ny, 1);
     let mut builder = chart_builder(area, &layout);
     let mut chart = builder
         .build_cartesian_2d(
@@ -1578,6 +1654,44 @@ fn draw_scene_panel<DB: DrawingBackend>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_log_axis_can_label_every_other_decade() {
+        // a little wider than 1e-3..1, so that all four decades are ticks
+        let ax = Axis {
+            lo: 9e-4,
+            hi: 1.1,
+            log: true,
+        };
+        let ticks = ax.key_points(10);
+        for d in [1e-3, 1e-2, 1e-1, 1.0] {
+            assert!(ticks.iter().any(|t| (t / d - 1.0).abs() < 1e-9), "{ticks:?}");
+        }
+        let decades = |every: usize| -> Vec<String> {
+            let f = ax.formatter(10, every);
+            [1e-3, 1e-2, 1e-1, 1.0].iter().map(f).collect()
+        };
+        // every decade, then every other one and every third, counted from the top
+        assert_eq!(decades(1), ["10⁻³", "10⁻²", "10⁻¹", "10⁰"]);
+        assert_eq!(decades(2), ["", "10⁻²", "", "10⁰"]);
+        assert_eq!(decades(3), ["10⁻³", "", "", "10⁰"]);
+    }
+
+    #[test]
+    fn the_legend_box_is_measured_in_the_figures_font() {
+        // a wider label gives a wider box; more labels a taller one; scale 2 doubles it (to a pixel)
+        let (w1, h1) = legend_box(&["a"], 1.0).unwrap();
+        let (w2, h2) = legend_box(&["a much wider label"], 1.0).unwrap();
+        let (_, h3) = legend_box(&["a", "b", "c"], 1.0).unwrap();
+        let (w4, h4) = legend_box(&["a much wider label"], 2.0).unwrap();
+        assert!(w2 > w1 + 100.0, "{w1} {w2}");
+        assert_eq!(h1, h2);
+        assert!(h3 > h1 + 2.0 * 16.0, "{h1} {h3}");
+        assert!(
+            (w4 - 2.0 * w2).abs() <= 3.0 && (h4 - 2.0 * h2).abs() <= 3.0,
+            "{w4} {h4}"
+        );
+    }
 
     fn scene_panel(n: usize) -> Panel {
         let mut disks = Vec::new();
