@@ -4,6 +4,9 @@
 //! ```sh
 //! nice -n 10 cargo bench --bench lammps_observables                    # seeds 1 2 3
 //! nice -n 10 cargo bench --bench lammps_observables -- --seeds 1,2,3 --job campaigns/jobs/reference.toml
+//! nice -n 10 cargo bench --bench lammps_observables -- \
+//!     --job campaigns/jobs/reference-bonds-undamped.toml \
+//!     --out results/bench/lammps_observables-bonds-undamped
 //! ```
 //!
 //! For each seed the job (default `campaigns/jobs/reference.toml`, its
@@ -29,7 +32,8 @@
 //!
 //! The ensembles (mean and standard deviation over seeds per mesh) are then
 //! compared in pairs, and `results/bench/lammps_observables.md` and `.csv`
-//! are written. Work files go to `target/lammps-observables/` (`$WORK`);
+//! (`--out STEM`: `STEM.md`, `STEM.csv`) are written. Work files go to
+//! `target/lammps-observables/JOB/` (`$WORK`, `JOB` the job file's stem);
 //! finished runs there are reused unless `FRESH=1`. Dumps are removed once
 //! measured unless `KEEP_DUMPS=1`.
 
@@ -67,6 +71,7 @@ const QUANTITIES: [(&str, &str); 8] = [
 /// A mesh is compared when every run of both engines has at least this many
 /// grain samples in it (the in-fit rule of analysis.md).
 const MIN_GRAIN_SAMPLES: Real = 100.0;
+/// Where the report goes by default (`.md` and `.csv`).
 const RESULTS: &str = "results/bench/lammps_observables";
 
 type Res<T> = Result<T, String>;
@@ -74,17 +79,21 @@ type Res<T> = Result<T, String>;
 struct Args {
     job: PathBuf,
     seeds: Vec<u64>,
+    /// The report's path without extension.
+    out: String,
 }
 
 fn parse_args() -> Res<Args> {
     let mut a = Args {
         job: PathBuf::from("campaigns/jobs/reference.toml"),
         seeds: vec![1, 2, 3],
+        out: RESULTS.into(),
     };
     let mut it = std::env::args().skip(1).filter(|x| x != "--bench");
     while let Some(x) = it.next() {
         match x.as_str() {
             "--job" => a.job = it.next().ok_or("--job needs a file")?.into(),
+            "--out" => a.out = it.next().ok_or("--out needs a path without extension")?,
             "--seeds" => {
                 let v = it.next().ok_or("--seeds needs a list, e.g. 1,2,3")?;
                 a.seeds = v
@@ -98,7 +107,7 @@ fn parse_args() -> Res<Args> {
             }
             other => {
                 return Err(format!(
-                    "unknown argument {other}: give --job FILE, --seeds LIST"
+                    "unknown argument {other}: give --job FILE, --seeds LIST, --out STEM"
                 ))
             }
         }
@@ -133,8 +142,11 @@ fn col(name: &str) -> usize {
 
 fn run() -> Res<()> {
     let args = parse_args()?;
+    // One work directory per job file: finished runs are reused by seed.
+    let job_stem = args.job.file_stem().ok_or("--job needs a file")?;
     let work =
-        PathBuf::from(std::env::var("WORK").unwrap_or_else(|_| "target/lammps-observables".into()));
+        PathBuf::from(std::env::var("WORK").unwrap_or_else(|_| "target/lammps-observables".into()))
+            .join(job_stem);
     let fresh = std::env::var("FRESH").is_ok_and(|v| v == "1");
     let keep_dumps = std::env::var("KEEP_DUMPS").is_ok_and(|v| v == "1");
     let lmp = std::env::var("LMP").unwrap_or_else(|_| "lmp".into());
@@ -224,11 +236,17 @@ fn run() -> Res<()> {
         started: &started,
         loads: (&load_before, &load_after),
     };
-    std::fs::create_dir_all("results/bench").map_err(|e| format!("results/bench: {e}"))?;
+    let out = &args.out;
+    if let Some(parent) = Path::new(out)
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+    {
+        std::fs::create_dir_all(parent).map_err(|e| format!("{}: {e}", parent.display()))?;
+    }
     let (md, csv) = report.write();
-    std::fs::write(format!("{RESULTS}.md"), md).map_err(|e| format!("{RESULTS}.md: {e}"))?;
-    std::fs::write(format!("{RESULTS}.csv"), csv).map_err(|e| format!("{RESULTS}.csv: {e}"))?;
-    eprintln!("wrote {RESULTS}.md and {RESULTS}.csv");
+    std::fs::write(format!("{out}.md"), md).map_err(|e| format!("{out}.md: {e}"))?;
+    std::fs::write(format!("{out}.csv"), csv).map_err(|e| format!("{out}.csv: {e}"))?;
+    eprintln!("wrote {out}.md and {out}.csv");
     Ok(())
 }
 
@@ -740,7 +758,8 @@ fn self_check(base: &JobSpec, job: &Path) -> Res<Check> {
     let (rebuilt, pairs) = rebuilt.ok_or("no snapshot read back")?;
     let worst = compare_sums(&direct, &rebuilt)?;
     let summary = format!(
-        "the reference scene (seed {}) run in-process to t = {T_CHECK} with its own integrator, {pairs} touching pairs: every count of the rebuilt sample equal, the largest relative difference of a sum {worst:.1e}",
+        "job `{}` (seed {}) run in-process to t = {T_CHECK} with its own integrator, {pairs} touching pairs: every count of the rebuilt sample equal, the largest relative difference of a sum {worst:.1e}",
+        job.display(),
         base.seed
     );
     if worst > 1e-9 {
@@ -1182,10 +1201,17 @@ impl Report<'_> {
         l!("  in Tg and in the kinetic part of P.");
         l!("  granjet-vv runs LAMMPS's integrator in granjet: the lammps vs granjet-vv row isolates the");
         l!("  rest, and granjet-ab2 vs granjet-vv is the integrator alone.");
-        l!("- **The wall bonds' dashpots** (`ηw = 5 ηn` on the neighbours' relative velocity) are not in");
-        l!("  LAMMPS (no bond style of this build has one); only the bonds' springs and the tethers (spring");
-        l!("  and dashpot on the absolute velocity) are. The target's relative motion along it is less");
-        l!("  damped in LAMMPS; this reaches the meshes only through the jet–wall contacts of layer (a).");
+        let wall = &self.base.wall;
+        let bond_eta = wall.eta_bond_over_eta_n.unwrap_or(wall.eta_w_over_eta_n);
+        if bond_eta > 0.0 {
+            l!("- **The wall bonds' dashpots** (`{bond_eta} ηn` on the neighbours' relative velocity) are not in");
+            l!("  LAMMPS (no bond style of this build has one); only the bonds' springs and the tethers (spring");
+            l!("  and dashpot on the absolute velocity) are. The target's relative motion along it is less");
+            l!("  damped in LAMMPS; this reaches the meshes only through the jet–wall contacts of layer (a).");
+        } else {
+            l!("- **The wall bonds** have no dashpot in this job (`wall.eta_bond_over_eta_n = 0`), as in");
+            l!("  LAMMPS (no bond style of this build has one): the target is the same in both engines.");
+        }
         l!("- **Exits.** granjet deletes a grain at the end of the step it leaves the box; `fix evaporate`");
         l!("  every 100 steps lets it fly on for up to 99 steps. The box edges are ≥ 20 d from every");
         l!("  mesh and a grain that left touches nothing, so the meshes do not see it.");
@@ -1253,7 +1279,7 @@ impl Report<'_> {
         l!("");
         l!(
             "Raw comparisons (every pair, mesh and quantity): `{}.csv`.",
-            Path::new(RESULTS)
+            Path::new(&self.args.out)
                 .file_name()
                 .unwrap_or_default()
                 .to_string_lossy()

@@ -190,6 +190,22 @@ fn data_file_and_coefficients_follow_the_job() {
     assert!(close(p[2], ETA_N / meff) && p[4] == 0.0, "{p:?}");
     assert!(script.contains("fix             move_jet jet nve\n"));
     assert!(script.contains("dump            grains all custom 50 dump.grains id type x y vx vy"));
+
+    // The bonds' dashpot (5 eta_n, as the tether's) is listed as not matched;
+    // a job whose bonds have none matches it, and says so.
+    let unmatched = "# - the dashpot of the wall bonds (eta = 15)";
+    assert!(script.contains(unmatched), "{script}");
+    let undamped = format!("{}[wall]\neta_bond_over_eta_n = 0.0\n", job_text(0.0));
+    let (o, out) = export(dir.path(), "undamped.toml", &undamped, &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let script = std::fs::read_to_string(out.join("in.granjet")).unwrap();
+    assert!(!script.contains("dashpot of the wall bonds"), "{script}");
+    assert!(script.contains("(no dashpot, as in the job)"), "{script}");
+    let v = numbers_after(&script, "fix             tether_dashpot wall viscous");
+    assert!(
+        close(v[0], 5.0 * ETA_N),
+        "the tether keeps its dashpot: {v:?}"
+    );
 }
 
 #[test]

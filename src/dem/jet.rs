@@ -53,8 +53,10 @@ pub struct JetGeometry {
 pub struct TargetSprings {
     /// Tether and bond spring constant `kw`.
     pub kw: Real,
-    /// Tether and bond dashpot `ηw`.
+    /// Tether dashpot `ηw`.
     pub eta_w: Real,
+    /// Bond dashpot (the model's: `ηw`).
+    pub eta_bond: Real,
     /// Test-only: tethers present.
     pub tethers: bool,
     /// Test-only: bonds present.
@@ -223,7 +225,7 @@ impl JetGeometry {
                     b: id,
                     rest: 1.0,
                     k: springs.kw,
-                    eta: springs.eta_w,
+                    eta: springs.eta_bond,
                 });
             }
         }
@@ -271,6 +273,7 @@ mod tests {
         TargetSprings {
             kw: 10.0,
             eta_w: 14.4,
+            eta_bond: 14.4,
             tethers: true,
             bonds: true,
         }

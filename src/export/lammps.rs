@@ -288,7 +288,7 @@ pub fn export(spec: &JobSpec, job_path: &Path, opts: Options) -> Result<Export> 
         }
     }
 
-    // Bonds: harmonic, one bond type per (k, rest); the dashpot is not matched.
+    // Bonds: harmonic, one bond type per (k, rest); a dashpot other than 0 is not matched.
     let mut bond_types: Vec<(Real, Real)> = Vec::new();
     let mut bond_eta: Vec<Real> = Vec::new();
     let mut bonds: Vec<(usize, u32, u32)> = Vec::new();
@@ -301,7 +301,7 @@ pub fn export(spec: &JobSpec, job_path: &Path, opts: Options) -> Result<Export> 
                 bond_types.len() - 1
             }
         };
-        if !bond_eta.contains(&b.eta) {
+        if b.eta != 0.0 && !bond_eta.contains(&b.eta) {
             bond_eta.push(b.eta);
         }
         bonds.push((t + 1, b.a + 1, b.b + 1));
@@ -453,6 +453,7 @@ struct ScriptInput<'a> {
     wall_types: &'a [usize],
     tether: Option<(Real, Real)>,
     bond_types: &'a [(Real, Real)],
+    /// The bonds' dashpots other than 0 (none: matched).
     bond_eta: &'a [Real],
     nbonds: usize,
     opts: Options,
@@ -534,7 +535,11 @@ fn script(i: &ScriptInput) -> String {
         l!("#   eta = {eta} on the absolute velocity (fix viscous: F = -gamma v, gamma = eta);");
     }
     if i.nbonds > 0 {
-        l!("# - wall bonds, spring part: bond_style harmonic E = K (r - r0)^2, so K = k/2;");
+        if i.bond_eta.is_empty() {
+            l!("# - wall bonds: bond_style harmonic E = K (r - r0)^2, so K = k/2 (no dashpot, as in the job);");
+        } else {
+            l!("# - wall bonds, spring part: bond_style harmonic E = K (r - r0)^2, so K = k/2;");
+        }
     }
     l!(
         "# - time step dt = {dt} and {steps} steps: t = {t0} .. {}, as granjet's job;",
@@ -547,7 +552,7 @@ fn script(i: &ScriptInput) -> String {
     l!("#");
     l!("# Not matched (trajectories differ; the cost per step is what compares):");
     l!("# - the integrator: LAMMPS runs velocity Verlet; this job uses {scheme};");
-    if i.nbonds > 0 {
+    if !i.bond_eta.is_empty() {
         l!(
             "# - the dashpot of the wall bonds (eta = {}) on the neighbours' relative velocity:",
             list_reals(i.bond_eta)

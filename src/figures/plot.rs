@@ -1665,7 +1665,10 @@ mod tests {
         };
         let ticks = ax.key_points(10);
         for d in [1e-3, 1e-2, 1e-1, 1.0] {
-            assert!(ticks.iter().any(|t| (t / d - 1.0).abs() < 1e-9), "{ticks:?}");
+            assert!(
+                ticks.iter().any(|t| (t / d - 1.0).abs() < 1e-9),
+                "{ticks:?}"
+            );
         }
         let decades = |every: usize| -> Vec<String> {
             let f = ax.formatter(10, every);

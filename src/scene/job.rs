@@ -257,6 +257,12 @@ pub struct WallSpec {
     /// Tether and bond dashpot as a multiple of `ηn`.
     #[serde(default = "default_eta_w")]
     pub eta_w_over_eta_n: Real,
+    /// The bonds' dashpot alone, as a multiple of `ηn`, where it should
+    /// differ from `eta_w_over_eta_n` (not the model's: for comparisons,
+    /// e.g. with a LAMMPS export, whose bonds have none). Left out of the
+    /// serialised job when unset, so job ids do not change.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub eta_bond_over_eta_n: Option<Real>,
 }
 
 fn default_kw() -> Real {
@@ -271,6 +277,7 @@ impl Default for WallSpec {
         WallSpec {
             kw: default_kw(),
             eta_w_over_eta_n: default_eta_w(),
+            eta_bond_over_eta_n: None,
         }
     }
 }
@@ -561,8 +568,14 @@ impl JobSpec {
         fin_pos("health.energy_growth", self.health.energy_growth)?;
         fin_pos("health.check_interval", self.health.check_interval)?;
         fin_pos("wall.kw", self.wall.kw)?;
-        if !(self.wall.eta_w_over_eta_n.is_finite() && self.wall.eta_w_over_eta_n >= 0.0) {
-            return Err("field `wall.eta_w_over_eta_n` must be finite and >= 0".into());
+        let dashpots = [
+            ("eta_w_over_eta_n", Some(self.wall.eta_w_over_eta_n)),
+            ("eta_bond_over_eta_n", self.wall.eta_bond_over_eta_n),
+        ];
+        for (name, v) in dashpots {
+            if let Some(v) = v.filter(|v| !(v.is_finite() && *v >= 0.0)) {
+                return Err(format!("field `wall.{name}` = {v} must be finite and >= 0"));
+            }
         }
         if !self.run.t_end.is_finite() {
             return Err("field `run.t_end` must be finite".into());
@@ -751,5 +764,38 @@ mod tests {
         assert!(serde_json::to_string(&t)
             .unwrap()
             .contains("\"allow_dt_over_tc_above_bound\":true"));
+    }
+
+    #[test]
+    fn the_bonds_dashpot_can_differ_from_the_tethers() {
+        let base =
+            "[scene.jet]\nphi0 = 0.9\ngrains = 40\nr_jet = 3.0\n[material]\nkn = 500\neta_n = 2\n";
+        let dashpots = |text: &str| {
+            let s = parse(text).unwrap();
+            let scene = crate::scene::build::Scene::build(&s, Path::new("job.toml")).unwrap();
+            let sys = &scene.system;
+            assert!(!sys.tethers.is_empty() && !sys.bonds.is_empty());
+            let t: Vec<Real> = sys.tethers.iter().map(|t| t.eta).collect();
+            let b: Vec<Real> = sys.bonds.iter().map(|b| b.eta).collect();
+            (s, t, b)
+        };
+        // by default both are eta_w = 5 eta_n, and the job says nothing of the bonds'
+        let (s, t, b) = dashpots(base);
+        assert!(t.iter().chain(&b).all(|&e| e == 10.0), "{t:?} {b:?}");
+        assert!(!serde_json::to_string(&s).unwrap().contains("eta_bond"));
+        // set apart: the bonds take it, the tethers keep theirs
+        let (s, t, b) = dashpots(&format!("{base}[wall]\neta_bond_over_eta_n = 0.5\n"));
+        assert!(
+            t.iter().all(|&e| e == 10.0) && b.iter().all(|&e| e == 1.0),
+            "{t:?} {b:?}"
+        );
+        assert!(serde_json::to_string(&s)
+            .unwrap()
+            .contains("\"eta_bond_over_eta_n\":0.5"));
+        let e = parse(&format!("{base}[wall]\neta_bond_over_eta_n = -1.0\n")).unwrap_err();
+        assert!(
+            e.to_string().contains("`wall.eta_bond_over_eta_n` = -1"),
+            "{e}"
+        );
     }
 }
