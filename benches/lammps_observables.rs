@@ -1201,8 +1201,7 @@ impl Report<'_> {
         l!("  in Tg and in the kinetic part of P.");
         l!("  granjet-vv runs LAMMPS's integrator in granjet: the lammps vs granjet-vv row isolates the");
         l!("  rest, and granjet-ab2 vs granjet-vv is the integrator alone.");
-        let wall = &self.base.wall;
-        let bond_eta = wall.eta_bond_over_eta_n.unwrap_or(wall.eta_w_over_eta_n);
+        let bond_eta = self.base.wall.bond_eta_over_eta_n();
         if bond_eta > 0.0 {
             l!("- **The wall bonds' dashpots** (`{bond_eta} ηn` on the neighbours' relative velocity) are not in");
             l!("  LAMMPS (no bond style of this build has one); only the bonds' springs and the tethers (spring");

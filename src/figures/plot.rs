@@ -1470,6 +1470,7 @@ where
     Y: Ranged<ValueType = f64> + ValueFormatter<f64>,
 {
     if let (Some(corner), true) = (p.legend, any_label) {
+        let (margin, glyphs) = legend_spacing(m);
         chart
             .configure_series_labels()
             .position(match corner {
@@ -1478,8 +1479,8 @@ where
                 Corner::LowerLeft => SeriesLabelPosition::LowerLeft,
                 Corner::LowerRight => SeriesLabelPosition::LowerRight,
             })
-            .margin(legend_spacing(m).0)
-            .legend_area_size(legend_spacing(m).1)
+            .margin(margin)
+            .legend_area_size(glyphs)
             .label_font(font(m.legend))
             .background_style(WHITE.mix(0.9))
             .border_style(RGBColor(110, 110, 110))

@@ -73,10 +73,7 @@ impl Scene {
         let (tc, _) = material.tc_e();
         let dt = spec.integrator.dt_over_tc * tc;
         let eta_w = spec.wall.eta_w_over_eta_n * material.eta_n;
-        let eta_bond = spec
-            .wall
-            .eta_bond_over_eta_n
-            .map_or(eta_w, |r| r * material.eta_n);
+        let eta_bond = spec.wall.bond_eta_over_eta_n() * material.eta_n;
         let mut rng = Rng::new(spec.seed);
         let (inits, labels, tethers, bonds, plane, bx, t0, jet) = match &spec.scene {
             SceneSpec::Jet(j) => {

@@ -282,6 +282,14 @@ impl Default for WallSpec {
     }
 }
 
+impl WallSpec {
+    /// The bonds' dashpot as a multiple of `ηn`: `eta_bond_over_eta_n`
+    /// where set, else the tethers' `eta_w_over_eta_n`.
+    pub fn bond_eta_over_eta_n(&self) -> Real {
+        self.eta_bond_over_eta_n.unwrap_or(self.eta_w_over_eta_n)
+    }
+}
+
 /// Time integration.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
