@@ -1,7 +1,11 @@
 //! The library's one error type. Every variant names the file, job or
 //! quantity involved and, where it can, the fix.
 
-use std::path::PathBuf;
+use crate::store::checkpoint::CheckpointError;
+use crate::store::fault::StorageFailure;
+use crate::store::h5md::H5mdError;
+use crate::store::telemetry::TelemetryError;
+use std::path::{Path, PathBuf};
 
 /// Errors of granjet.
 #[derive(Debug, thiserror::Error)]
@@ -26,7 +30,7 @@ pub enum Error {
     },
     /// The HDF5 frame writer failed.
     #[error(transparent)]
-    Frames(#[from] crate::store::h5md::H5mdError),
+    Frames(#[from] H5mdError),
     /// Stopped by a signal after checkpointing; the message says how to resume.
     #[error("interrupted: {0}")]
     Interrupted(String),
@@ -64,7 +68,7 @@ pub enum Error {
     /// kept its last checkpoint; the message names the path, the operation and
     /// how to recover.
     #[error("{0}")]
-    Storage(Box<crate::store::fault::StorageFailure>),
+    Storage(Box<StorageFailure>),
 }
 
 impl Error {
@@ -85,6 +89,42 @@ impl Error {
     pub fn io(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> Error {
         let path = path.into();
         move |source| Error::Io { path, source }
+    }
+
+    /// An I/O error of the storage operation `op` on `path`: [`Error::Storage`] when the
+    /// storage failed (full, read-only, removed, …), else [`Error::Io`].
+    pub fn io_during<'a>(op: &'a str, path: &'a Path) -> impl FnOnce(std::io::Error) -> Error + 'a {
+        move |e| match StorageFailure::of_io(op, path, &e) {
+            Some(f) => Error::Storage(Box::new(f)),
+            None => Error::Io {
+                path: path.to_path_buf(),
+                source: e,
+            },
+        }
+    }
+
+    /// A checkpoint error of `op`: [`Error::Storage`] when the storage failed.
+    pub fn checkpoint_during(op: &str) -> impl FnOnce(CheckpointError) -> Error + '_ {
+        move |e| match StorageFailure::of_checkpoint(op, &e) {
+            Some(f) => Error::Storage(Box::new(f)),
+            None => Error::Checkpoint(e.to_string()),
+        }
+    }
+
+    /// A telemetry error of `op`: [`Error::Storage`] when the storage failed.
+    pub fn telemetry_during(op: &str) -> impl FnOnce(TelemetryError) -> Error + '_ {
+        move |e| match StorageFailure::of_telemetry(op, &e) {
+            Some(f) => Error::Storage(Box::new(f)),
+            None => Error::Telemetry(e.to_string()),
+        }
+    }
+
+    /// A frame store's error of `op`: [`Error::Storage`] when the storage failed.
+    pub fn frames_during(op: &str) -> impl FnOnce(H5mdError) -> Error + '_ {
+        move |e| match StorageFailure::of_frames(op, &e) {
+            Some(f) => Error::Storage(Box::new(f)),
+            None => Error::Frames(e),
+        }
     }
 }
 

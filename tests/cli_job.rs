@@ -3,7 +3,7 @@
 
 mod common;
 
-use granjet::engine::job::PARALLEL_MIN_ACTIVE_VAR;
+use granjet::engine::pool::PARALLEL_MIN_ACTIVE_VAR;
 use std::path::Path;
 use std::process::Command;
 

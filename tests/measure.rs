@@ -185,7 +185,8 @@ fn mesh_edges_follow_the_half_open_intervals() {
 /// its measurement ends in exactly the state of the bare integration.
 #[test]
 fn measuring_leaves_the_trajectory_untouched() {
-    use granjet::engine::run::{run_in_dir, JobState, RunContext};
+    use granjet::engine::run::{run_in_dir, RunContext};
+    use granjet::engine::state::JobState;
     use granjet::scene::build::Scene;
     use granjet::scene::job::JobSpec;
     use granjet::store::checkpoint::CheckpointDir;

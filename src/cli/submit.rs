@@ -156,7 +156,7 @@ fn write_and_submit(
     tasks: &[Vec<String>],
     script: &str,
 ) -> Result<String> {
-    use granjet::engine::run::write_atomic;
+    use granjet::store::atomic::write_atomic;
     let list: String = tasks.iter().map(|t| t.join(" ") + "\n").collect();
     write_atomic(&submission.join("tasks.txt"), list.as_bytes())?;
     let path = submission.join("array.sh");

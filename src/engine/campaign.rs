@@ -4,9 +4,10 @@
 use crate::campaign::file::CampaignJob;
 use crate::campaign::Campaign;
 use crate::engine::lock::Lock;
-use crate::engine::run::{run_in_dir, write_atomic, Outcome, RunContext};
+use crate::engine::run::{run_in_dir, Outcome, RunContext};
 use crate::error::{Error, Result};
 use crate::scene::build::Scene;
+use crate::store::atomic::write_atomic;
 use crate::store::fault::StorageFailure;
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::io::IsTerminal;
@@ -50,7 +51,7 @@ pub fn run_campaign(
     let root = jobs_dir(results, c);
     if threads > 1 {
         // Refused before anything is written, not once per job.
-        crate::engine::job::parallel_min_active()?;
+        crate::engine::pool::parallel_min_active()?;
     }
     std::fs::create_dir_all(&root).map_err(Error::io(&root))?;
     let stop = crate::engine::signals::install();
@@ -180,7 +181,7 @@ fn job_in_dir(
     let _ = std::fs::remove_file(dir.join("FAILED"));
     Scene::build(&j.spec, &c.path)
         .and_then(|scene| {
-            let pool = crate::engine::job::job_pool(threads)?;
+            let pool = crate::engine::pool::job_pool(threads)?;
             let ctx = RunContext {
                 dir,
                 id: &j.id,

@@ -71,7 +71,7 @@ pub fn status(c: &Campaign, results: &Path, verify: bool) -> (Vec<JobStatus>, Op
         .map(|j| {
             let dir = root.join(&j.id);
             let lock = crate::engine::lock::holder(&dir.join("lock")).filter(|h| h.alive());
-            use crate::engine::run::{finished, Finished};
+            use crate::store::done::{finished, Finished};
             let state = if let Some(done) = match finished(&dir, &j.id, verify) {
                 Finished::No => None,
                 Finished::Intact => Some(JobState::Done),

@@ -27,9 +27,9 @@ use crate::campaign::file::CampaignJob;
 use crate::campaign::Campaign;
 use crate::dem::jet::Dispersity;
 use crate::engine::campaign::jobs_dir;
-use crate::engine::run::{finished, Finished};
 use crate::error::{Error, Result};
 use crate::math::Real;
+use crate::store::done::{finished, Finished};
 use crate::store::h5md::{read_last_particles, read_table, Table};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -419,7 +419,7 @@ pub fn field(s: &str) -> String {
 
 /// Write `text` to `path` through a temporary file and a rename.
 pub fn write_file(path: &Path, text: &str) -> Result<()> {
-    crate::engine::run::write_atomic(path, text.as_bytes())
+    crate::store::atomic::write_atomic(path, text.as_bytes())
 }
 
 fn cell_fields(c: &Cell) -> String {

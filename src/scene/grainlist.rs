@@ -9,15 +9,12 @@ use crate::dem::grains::Kind;
 use crate::error::{Error, Result};
 use crate::math::{Real, V2};
 use crate::scene::job::ExitBoxSpec;
+use crate::scene::MAX_GRAINS;
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 use std::io::{BufRead, Read};
 use std::path::Path;
-
-/// Most grains a grain list may hold: 256 times the source's 8000-grain
-/// jet, far more than one core steps in a day.
-pub const MAX_GRAINS: usize = 1 << 21;
 
 /// Most records (grains, tethers and bonds together) of a grain list.
 pub const MAX_RECORDS: usize = 2 * MAX_GRAINS;

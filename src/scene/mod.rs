@@ -10,6 +10,10 @@ pub mod schema;
 use crate::error::{Error, Result};
 use std::path::Path;
 
+/// Most grains a scene may hold (a jet or a grain list): 256 times the source's
+/// 8000-grain jet, far more than one core steps in a day.
+pub const MAX_GRAINS: usize = 1 << 21;
+
 /// `line:column` (1-based) of a byte offset in `text`.
 pub fn line_col(text: &str, offset: usize) -> String {
     let offset = offset.min(text.len());

@@ -7,6 +7,9 @@
 //! the job runner has filled them in, the step the job resumes from and the
 //! command to run again. Its `Display` is the whole message a user sees.
 
+use crate::store::checkpoint::CheckpointError;
+use crate::store::h5md::H5mdError;
+use crate::store::telemetry::TelemetryError;
 use std::io;
 use std::path::{Path, PathBuf};
 
@@ -133,6 +136,31 @@ impl StorageFailure {
             Some((errno, text)) => FaultKind::of_errno(errno)
                 .map(|k| Self::new(op, path, format!("{text} (os error {errno})"), k)),
             None => probe(path).map(|k| Self::new(op, path, first_line(message), k)),
+        }
+    }
+
+    /// The failure of `op` with the checkpoint error `e`, if it is a storage fault.
+    pub fn of_checkpoint(op: &str, e: &CheckpointError) -> Option<Self> {
+        match e {
+            CheckpointError::Io { path, source } => Self::of_io(op, path, source),
+            _ => None,
+        }
+    }
+
+    /// The failure of `op` with the telemetry error `e`, if it is a storage fault.
+    pub fn of_telemetry(op: &str, e: &TelemetryError) -> Option<Self> {
+        match e {
+            TelemetryError::Io { path, source } => Self::of_io(op, path, source),
+            _ => None,
+        }
+    }
+
+    /// The failure of `op` with the frame store's error `e`, if it is a storage fault.
+    pub fn of_frames(op: &str, e: &H5mdError) -> Option<Self> {
+        match e {
+            H5mdError::Hdf5 { path, source } => Self::of_hdf5(op, path, &source.to_string()),
+            H5mdError::Io { path, source } => Self::of_io(op, path, source),
+            _ => None,
         }
     }
 
