@@ -2,7 +2,7 @@
 //! quantity involved and, where it can, the fix.
 
 use crate::store::checkpoint::CheckpointError;
-use crate::store::fault::StorageFailure;
+use crate::store::fault::{IoFailure, StorageFailure};
 use crate::store::h5md::H5mdError;
 use crate::store::telemetry::TelemetryError;
 use std::path::{Path, PathBuf};
@@ -94,13 +94,7 @@ impl Error {
     /// An I/O error of the storage operation `op` on `path`: [`Error::Storage`] when the
     /// storage failed (full, read-only, removed, …), else [`Error::Io`].
     pub fn io_during<'a>(op: &'a str, path: &'a Path) -> impl FnOnce(std::io::Error) -> Error + 'a {
-        move |e| match StorageFailure::of_io(op, path, &e) {
-            Some(f) => Error::Storage(Box::new(f)),
-            None => Error::Io {
-                path: path.to_path_buf(),
-                source: e,
-            },
-        }
+        move |e| IoFailure::of(op, path)(e).into()
     }
 
     /// A checkpoint error of `op`: [`Error::Storage`] when the storage failed.
@@ -124,6 +118,18 @@ impl Error {
         move |e| match StorageFailure::of_frames(op, &e) {
             Some(f) => Error::Storage(Box::new(f)),
             None => Error::Frames(e),
+        }
+    }
+}
+
+impl From<IoFailure> for Error {
+    fn from(e: IoFailure) -> Self {
+        match StorageFailure::of_io(&e.op, &e.path, &e.source) {
+            Some(f) => Error::Storage(Box::new(f)),
+            None => Error::Io {
+                path: e.path,
+                source: e.source,
+            },
         }
     }
 }

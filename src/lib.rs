@@ -15,6 +15,7 @@ pub mod math;
 pub mod measure;
 pub mod reduce;
 pub mod scene;
+pub mod schema;
 pub mod store;
 
 /// Version of the numerics: bumped whenever a change can alter any

@@ -4,7 +4,7 @@
 #[test]
 fn committed_schemas_are_current() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("schemas");
-    for (name, text) in granjet::scene::schema::generated() {
+    for (name, text) in granjet::schema::generated() {
         let path = dir.join(name);
         if std::env::var_os("GRANJET_BLESS").is_some() {
             std::fs::write(&path, &text).unwrap();

@@ -186,7 +186,7 @@ impl<'a> JobDir<'a> {
         frames?;
         tel?;
         fsync_file(&segment_path(self.dir, "frames", k))?;
-        sync_dir(&self.dir.join("segments"))
+        Ok(sync_dir(&self.dir.join("segments"))?)
     }
 
     /// Write the checkpoint of `st` at its step, which the segment being written from
@@ -385,7 +385,7 @@ fn unfinish(dir: &Path) -> Result<()> {
     }
     let done = dir.join("DONE");
     std::fs::remove_file(&done).map_err(Error::io_during("remove", &done))?;
-    sync_dir(dir)
+    Ok(sync_dir(dir)?)
 }
 
 /// Check the segments a resume from `st` builds on (those starting before
@@ -531,5 +531,5 @@ fn join_products(
     let telemetry = dir.join("telemetry.mcap");
     std::fs::rename(&tel_tmp, &telemetry)
         .map_err(Error::io_during("rename a file to", &telemetry))?;
-    sync_dir(dir)
+    Ok(sync_dir(dir)?)
 }

@@ -419,7 +419,7 @@ pub fn field(s: &str) -> String {
 
 /// Write `text` to `path` through a temporary file and a rename.
 pub fn write_file(path: &Path, text: &str) -> Result<()> {
-    crate::store::atomic::write_atomic(path, text.as_bytes())
+    Ok(crate::store::atomic::write_atomic(path, text.as_bytes())?)
 }
 
 fn cell_fields(c: &Cell) -> String {

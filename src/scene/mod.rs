@@ -5,7 +5,6 @@ pub mod build;
 pub mod grainlist;
 pub mod input;
 pub mod job;
-pub mod schema;
 
 use crate::error::{Error, Result};
 use std::path::Path;

@@ -2,8 +2,8 @@
 //! id, a few facts of the run and the size and SHA-256 of every product), and
 //! the check of a directory's products against it.
 
-use crate::error::{Error, Result};
 use crate::store::atomic::write_atomic;
+use crate::store::fault::IoFailure;
 use sha2::{Digest, Sha256};
 use std::io::Read;
 use std::path::Path;
@@ -134,11 +134,11 @@ pub struct RunFacts {
 
 /// Write `DONE` in `dir` for job `id`, last: `facts` and the size and SHA-256
 /// of each of [`PRODUCTS`], which must be in place and synced.
-pub fn write_done(dir: &Path, id: &str, facts: &RunFacts) -> Result<()> {
+pub fn write_done(dir: &Path, id: &str, facts: &RunFacts) -> Result<(), IoFailure> {
     let mut products = serde_json::Map::new();
     for name in PRODUCTS {
         let p = dir.join(name);
-        let (bytes, sha256) = digest(&p).map_err(Error::io_during("read back", &p))?;
+        let (bytes, sha256) = digest(&p).map_err(IoFailure::of("read back", &p))?;
         products.insert(
             name.to_string(),
             serde_json::json!({ "bytes": bytes, "sha256": sha256 }),

@@ -101,6 +101,30 @@ pub struct StorageFailure {
     pub no_marker: Option<String>,
 }
 
+/// An I/O error of the storage operation `op` on `path`, before it is sorted:
+/// [`crate::error::Error`] takes it as a storage failure when it is one
+/// ([`StorageFailure::of_io`]), as a plain I/O error of that path otherwise.
+#[derive(Debug)]
+pub struct IoFailure {
+    /// What was being done ("write", "sync the directory", …).
+    pub op: String,
+    /// The file or directory.
+    pub path: PathBuf,
+    /// The cause.
+    pub source: io::Error,
+}
+
+impl IoFailure {
+    /// The I/O errors of `op` on `path`, as [`IoFailure`]s.
+    pub fn of<'a>(op: &'a str, path: &'a Path) -> impl FnOnce(io::Error) -> Self + 'a {
+        move |source| Self {
+            op: op.to_owned(),
+            path: path.to_path_buf(),
+            source,
+        }
+    }
+}
+
 impl StorageFailure {
     /// A failure of `op` on `path` with `cause`; `kind` is refined by a probe
     /// of the filesystem when the device reported an I/O error (a filesystem

@@ -8,11 +8,11 @@ pub fn generated() -> Vec<(&'static str, String)> {
     vec![
         (
             "job.schema.json",
-            pretty(schemars::schema_for!(super::job::JobSpec)),
+            pretty(schemars::schema_for!(crate::scene::job::JobSpec)),
         ),
         (
             "grainlist-line.schema.json",
-            pretty(schemars::schema_for!(super::grainlist::Line)),
+            pretty(schemars::schema_for!(crate::scene::grainlist::Line)),
         ),
         (
             "campaign.schema.json",
