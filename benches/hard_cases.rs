@@ -675,8 +675,8 @@ fn bursts() {
             let r = run_spec(&dir, &spec);
             assert!(r.completed, "{}: {}", dir.display(), r.message);
             extra_wall += r.wall;
-            let t =
-                granjet::store::h5md::read_table(&r.dir.join("frames.h5"), "tg_center").unwrap();
+            let t = granjet::store::frames::h5md::read_table(&r.dir.join("frames.h5"), "tg_center")
+                .unwrap();
             let (ct, cg) = (
                 t.columns.iter().position(|c| c == "t").unwrap(),
                 t.columns.iter().position(|c| c == "tg").unwrap(),

@@ -4,7 +4,7 @@
 //! Layout of a job directory:
 //! `job.toml` (the resolved job), `lock` (while running: host and pid),
 //! `checkpoints/ckpt-<step>.bin`, `segments/frames-<s>.chunks` (the frames'
-//! encoded chunks, [`crate::store::segment`]) and `segments/telemetry-<s>.mcap`
+//! encoded chunks, [`crate::store::frames::segment`]) and `segments/telemetry-<s>.mcap`
 //! (the segment starting at step `s` holds what was produced after the
 //! checkpoint at step `s`), `log.txt` (wall-clock facts, not a product), and at
 //! the end `frames.h5`, `telemetry.mcap` and the completion marker `DONE`,
@@ -23,8 +23,8 @@ use crate::scene::build::Scene;
 use crate::scene::job::JobSpec;
 use crate::store::checkpoint::{CheckpointDir, CheckpointError, Header, FORMAT_VERSION};
 use crate::store::fault::{Resume, StorageFailure};
-use crate::store::h5md::{FileMeta, FrameSink, H5mdError, H5mdWriter};
-use crate::store::segment;
+use crate::store::frames::h5md::{FileMeta, FrameSink, H5mdError, H5mdWriter};
+use crate::store::frames::segment;
 use crate::store::telemetry::{self, CheckpointMsg, EnergyMsg, GrainsMsg, TelemetryWriter, TgMsg};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
@@ -790,7 +790,7 @@ fn check_segments(
     st: &JobState,
     fsteps: &[u64],
     meta: &FileMeta,
-    layouts: &[crate::store::h5md::GroupLayout],
+    layouts: &[crate::store::frames::h5md::GroupLayout],
 ) -> std::result::Result<(), (u64, String)> {
     let before = |kind| -> Vec<(u64, PathBuf)> {
         segments(dir, kind)
@@ -923,7 +923,7 @@ fn finish_products(
     st: &JobState,
     scene: &Scene,
     spec: &JobSpec,
-    layouts: &[crate::store::h5md::GroupLayout],
+    layouts: &[crate::store::frames::h5md::GroupLayout],
 ) -> Result<()> {
     join_products(dir, st, scene, spec, layouts, true)?;
     let mut products = serde_json::Map::new();
@@ -962,7 +962,7 @@ fn join_products(
     st: &JobState,
     scene: &Scene,
     spec: &JobSpec,
-    layouts: &[crate::store::h5md::GroupLayout],
+    layouts: &[crate::store::frames::h5md::GroupLayout],
     measured: bool,
 ) -> Result<()> {
     let tmp = dir.join(".frames.h5.tmp");

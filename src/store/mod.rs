@@ -1,5 +1,4 @@
 pub mod checkpoint;
 pub mod fault;
-pub mod h5md;
-pub mod segment;
+pub mod frames;
 pub mod telemetry;

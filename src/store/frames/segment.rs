@@ -1,6 +1,6 @@
 //! A job's frame segments: the frames written between two checkpoints, kept as a plain file
 //! of the chunks `frames.h5` stores, and joined into it when the job ends
-//! ([`H5mdWriter::append_segment`](crate::store::h5md::H5mdWriter::append_segment)).
+//! ([`H5mdWriter::append_segment`](crate::store::frames::h5md::H5mdWriter::append_segment)).
 //!
 //! The frame writer's thread checks and encodes each frame as the HDF5 file's filters would
 //! (shuffle, then deflate) and appends its chunks to the segment as one record; the join
@@ -33,7 +33,7 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use crate::store::h5md::{
+use crate::store::frames::h5md::{
     EncodedFrame, Fail, FileMeta, Frame, FrameEncoder, FrameSink, FrameStore, GroupLayout,
     H5mdError, Table,
 };
@@ -80,7 +80,7 @@ impl SegmentWriter {
     /// # Errors
     ///
     /// [`H5mdError::Input`] for metadata or layouts no H5MD file could take (as
-    /// [`H5mdWriter::create`](crate::store::h5md::H5mdWriter::create) checks them, before the
+    /// [`H5mdWriter::create`](crate::store::frames::h5md::H5mdWriter::create) checks them, before the
     /// file is touched); [`H5mdError::Io`] when the file cannot be created or written.
     pub fn create(
         path: &Path,
@@ -346,8 +346,8 @@ fn parse(bytes: &[u8], key: &[u8], chunks: usize) -> Result<Vec<EncodedFrame>, S
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::store::h5md::tests::{frame, layouts, meta, wide};
-    use crate::store::h5md::{read_frames, H5mdWriter, Precision};
+    use crate::store::frames::h5md::tests::{frame, layouts, meta, wide};
+    use crate::store::frames::h5md::{read_frames, H5mdWriter, Precision};
 
     /// A segment of frames `ks` of `f`, at `dir/name`.
     fn write_segment(

@@ -75,7 +75,7 @@ pub enum H5mdError {
         /// The file being written.
         path: PathBuf,
     },
-    /// A frame segment (a plain file, see [`crate::store::segment`]) could not be read or
+    /// A frame segment (a plain file, see [`crate::store::frames::segment`]) could not be read or
     /// written.
     #[error("frame segment {}: {source}", path.display())]
     Io {
@@ -477,7 +477,7 @@ pub(crate) struct EncodedFrame {
 
 /// Checks frames against the layouts and the H5MD rules, and encodes them as the file stores
 /// them: the work shared by [`H5mdWriter`] and a job's segment writer
-/// ([`crate::store::segment`]), whose chunks the join stores as they are.
+/// ([`crate::store::frames::segment`]), whose chunks the join stores as they are.
 pub(crate) struct FrameEncoder {
     groups: Vec<GroupShape>,
     precision: Precision,
@@ -960,7 +960,7 @@ impl H5mdWriter {
     }
 
     /// Append every frame of the segment `path` (a plain file of encoded chunks that
-    /// [`crate::store::segment::SegmentWriter`] wrote with the same layouts and storage): the
+    /// [`crate::store::frames::segment::SegmentWriter`] wrote with the same layouts and storage): the
     /// joining of a job's segments. The chunks are stored as they are, neither decoded nor
     /// encoded again, so the frames keep their bits, and the file's bytes do not depend on
     /// how its frames were split into segments.
@@ -971,7 +971,7 @@ impl H5mdWriter {
     /// # Errors
     ///
     /// [`H5mdError::Io`] when the segment cannot be read; [`H5mdError::Input`] naming `path`
-    /// when it is not a whole segment of this file's storage (see [`crate::store::segment`]
+    /// when it is not a whole segment of this file's storage (see [`crate::store::frames::segment`]
     /// for what is checked), or when its frames do not follow this file's, as
     /// [`H5mdWriter::write_frame`] refuses them; [`H5mdError::Hdf5`] when a chunk cannot be
     /// written (the file is then poisoned).
@@ -981,7 +981,7 @@ impl H5mdWriter {
                 path: self.path.clone(),
             });
         }
-        let frames = crate::store::segment::read(path, &self.encoder)?;
+        let frames = crate::store::frames::segment::read(path, &self.encoder)?;
         let last = self.encoder.last;
         for f in &frames {
             if let Err(message) = self.encoder.follows(f.step, f.time) {
@@ -1420,7 +1420,7 @@ fn validate_layouts(layouts: &[GroupLayout]) -> R<()> {
 }
 
 /// What a [`FrameSink`]'s thread writes into: an H5MD file ([`H5mdWriter`]) or a job's
-/// frame segment ([`crate::store::segment::SegmentWriter`]).
+/// frame segment ([`crate::store::frames::segment::SegmentWriter`]).
 pub trait FrameStore {
     /// Append one frame.
     ///

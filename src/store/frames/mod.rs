@@ -1,0 +1,2 @@
+pub mod h5md;
+pub mod segment;
