@@ -38,7 +38,7 @@ use granjet::figures::plot::{
 use granjet::reduce::MIN_GRAIN_SAMPLES;
 use granjet::scene::build::Scene;
 use granjet::scene::job::JobSpec;
-use granjet::store::frames::h5md::read_table;
+use granjet::store::frames::read::read_table;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;

@@ -675,7 +675,7 @@ fn bursts() {
             let r = run_spec(&dir, &spec);
             assert!(r.completed, "{}: {}", dir.display(), r.message);
             extra_wall += r.wall;
-            let t = granjet::store::frames::h5md::read_table(&r.dir.join("frames.h5"), "tg_center")
+            let t = granjet::store::frames::read::read_table(&r.dir.join("frames.h5"), "tg_center")
                 .unwrap();
             let (ct, cg) = (
                 t.columns.iter().position(|c| c == "t").unwrap(),

@@ -45,7 +45,7 @@ use granjet::measure::{
 };
 use granjet::scene::build::Scene;
 use granjet::scene::job::JobSpec;
-use granjet::store::frames::h5md::read_table;
+use granjet::store::frames::read::read_table;
 use std::fmt::Write as _;
 use std::io::BufRead;
 use std::path::{Path, PathBuf};

@@ -26,7 +26,7 @@ pub enum Error {
     },
     /// The HDF5 frame writer failed.
     #[error(transparent)]
-    Frames(#[from] crate::store::frames::h5md::H5mdError),
+    Frames(#[from] crate::store::frames::H5mdError),
     /// Stopped by a signal after checkpointing; the message says how to resume.
     #[error("interrupted: {0}")]
     Interrupted(String),

@@ -7,7 +7,7 @@ use crate::error::{Error, Result};
 use crate::math::Real;
 use crate::scene::build::Scene;
 use crate::scene::job::{JobSpec, PrecisionSpec, SceneSpec};
-use crate::store::frames::h5md::{FileMeta, Frame, GroupFrame, GroupLayout, Precision, Table};
+use crate::store::frames::{FileMeta, Frame, GroupFrame, GroupLayout, Precision, Table};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::Path;
 use std::time::Instant;

@@ -23,8 +23,10 @@ use crate::scene::build::Scene;
 use crate::scene::job::JobSpec;
 use crate::store::checkpoint::{CheckpointDir, CheckpointError, Header, FORMAT_VERSION};
 use crate::store::fault::{Resume, StorageFailure};
-use crate::store::frames::h5md::{FileMeta, FrameSink, H5mdError, H5mdWriter};
+use crate::store::frames::h5md::H5mdWriter;
 use crate::store::frames::segment;
+use crate::store::frames::sink::FrameSink;
+use crate::store::frames::{FileMeta, H5mdError};
 use crate::store::telemetry::{self, CheckpointMsg, EnergyMsg, GrainsMsg, TelemetryWriter, TgMsg};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
@@ -790,7 +792,7 @@ fn check_segments(
     st: &JobState,
     fsteps: &[u64],
     meta: &FileMeta,
-    layouts: &[crate::store::frames::h5md::GroupLayout],
+    layouts: &[crate::store::frames::GroupLayout],
 ) -> std::result::Result<(), (u64, String)> {
     let before = |kind| -> Vec<(u64, PathBuf)> {
         segments(dir, kind)
@@ -923,7 +925,7 @@ fn finish_products(
     st: &JobState,
     scene: &Scene,
     spec: &JobSpec,
-    layouts: &[crate::store::frames::h5md::GroupLayout],
+    layouts: &[crate::store::frames::GroupLayout],
 ) -> Result<()> {
     join_products(dir, st, scene, spec, layouts, true)?;
     let mut products = serde_json::Map::new();
@@ -962,7 +964,7 @@ fn join_products(
     st: &JobState,
     scene: &Scene,
     spec: &JobSpec,
-    layouts: &[crate::store::frames::h5md::GroupLayout],
+    layouts: &[crate::store::frames::GroupLayout],
     measured: bool,
 ) -> Result<()> {
     let tmp = dir.join(".frames.h5.tmp");

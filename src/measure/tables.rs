@@ -15,7 +15,7 @@ use super::MeshSums;
 use super::{derive, Accumulators, Measurement, MeshValues, VALUE_COLUMNS};
 use crate::dem::system::PairForce;
 use crate::math::Real;
-use crate::store::frames::h5md::Table;
+use crate::store::frames::Table;
 
 fn table(name: &str, columns: &[&str], rows: Vec<Vec<Real>>) -> Table {
     Table {

@@ -30,7 +30,8 @@ use crate::engine::campaign::jobs_dir;
 use crate::engine::run::{finished, Finished};
 use crate::error::{Error, Result};
 use crate::math::Real;
-use crate::store::frames::h5md::{read_last_particles, read_table, Table};
+use crate::store::frames::read::{read_last_particles, read_table};
+use crate::store::frames::Table;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -647,7 +648,7 @@ fn bursts_csv(
 
 /// The snapshot of one job: its last stored frame and final contact forces.
 fn snapshot(cell: &Cell, job: &JobData) -> Result<(String, String, String)> {
-    let fr = |e: crate::store::frames::h5md::H5mdError| Error::Frames(e);
+    let fr = |e: crate::store::frames::H5mdError| Error::Frames(e);
     let (t, jet) = read_last_particles(&job.frames, "jet").map_err(fr)?;
     let (_, wall) = read_last_particles(&job.frames, "wall").map_err(fr)?;
     let mut grains = String::from("x,y,r,species,kind\n");
