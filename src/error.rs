@@ -3,7 +3,7 @@
 
 use crate::store::checkpoint::CheckpointError;
 use crate::store::fault::{IoFailure, StorageFailure};
-use crate::store::h5md::H5mdError;
+use crate::store::frames::H5mdError;
 use crate::store::telemetry::TelemetryError;
 use std::path::{Path, PathBuf};
 

@@ -5,7 +5,7 @@ use crate::dem::system::System;
 use crate::math::Real;
 use crate::scene::build::Scene;
 use crate::scene::job::{JobSpec, PrecisionSpec};
-use crate::store::h5md::{FileMeta, Frame, GroupFrame, GroupLayout, Precision, Table};
+use crate::store::frames::{FileMeta, Frame, GroupFrame, GroupLayout, Precision, Table};
 
 /// Where frames fall: step 0 and the steps nearest to `t = 0, Δ, 2Δ, …`.
 pub fn frame_steps(t0: Real, dt: Real, interval: Real, steps: u64) -> Vec<u64> {

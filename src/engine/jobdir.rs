@@ -4,7 +4,7 @@
 //! Layout of a job directory:
 //! `job.toml` (the resolved job), `lock` (while running: host and pid),
 //! `checkpoints/ckpt-<step>.bin`, `segments/frames-<s>.chunks` (the frames'
-//! encoded chunks, [`crate::store::segment`]) and `segments/telemetry-<s>.mcap`
+//! encoded chunks, [`crate::store::frames::segment`]) and `segments/telemetry-<s>.mcap`
 //! (the segment starting at step `s` holds what was produced after the
 //! checkpoint at step `s`), `log.txt` (wall-clock facts, not a product), and at
 //! the end `frames.h5`, `telemetry.mcap` and the completion marker `DONE`
@@ -24,8 +24,10 @@ use crate::store::atomic::{fsync_file, sync_dir, write_atomic};
 use crate::store::checkpoint::{CheckpointDir, CheckpointError, Header, FORMAT_VERSION};
 use crate::store::done::{finished, write_done, Finished, RunFacts, PRODUCTS};
 use crate::store::fault::Resume;
-use crate::store::h5md::{FileMeta, FrameSink, GroupLayout, H5mdError, H5mdWriter};
-use crate::store::segment;
+use crate::store::frames::h5md::H5mdWriter;
+use crate::store::frames::segment;
+use crate::store::frames::sink::FrameSink;
+use crate::store::frames::{FileMeta, GroupLayout, H5mdError};
 use crate::store::telemetry::{self, TelemetryWriter};
 use std::io::Write;
 use std::path::{Path, PathBuf};

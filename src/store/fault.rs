@@ -8,7 +8,7 @@
 //! command to run again. Its `Display` is the whole message a user sees.
 
 use crate::store::checkpoint::CheckpointError;
-use crate::store::h5md::H5mdError;
+use crate::store::frames::H5mdError;
 use crate::store::telemetry::TelemetryError;
 use std::io;
 use std::path::{Path, PathBuf};
