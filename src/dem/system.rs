@@ -18,9 +18,13 @@ use crate::dem::rng::Rng;
 use crate::math::{flat, flat_mut, Real, V2};
 use serde::{Deserialize, Serialize};
 
+mod lane;
 mod par;
 mod sweep;
 mod update;
+
+use lane::{Lane, Moved};
+use sweep::Kinematics;
 
 /// Time integration scheme.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
@@ -190,28 +194,6 @@ impl PartialEq for Work {
     }
 }
 
-/// The grain state the contact loop reads.
-#[derive(Clone, Copy)]
-struct Kinematics<'a> {
-    pos: &'a [V2],
-    vel: &'a [V2],
-    rad: &'a [Real],
-    omega: &'a [Real],
-}
-
-impl Kinematics<'_> {
-    /// Grain `k` as one side of a contact (no spin without friction).
-    #[inline(always)]
-    fn side<T: Tangential>(&self, k: usize) -> Side {
-        Side {
-            pos: self.pos[k],
-            vel: self.vel[k],
-            omega: if T::ON { self.omega[k] } else { 0.0 },
-            radius: self.rad[k],
-        }
-    }
-}
-
 /// What the contact loop reports besides the forces.
 struct ContactSums {
     contacts: u64,
@@ -250,14 +232,6 @@ fn contact_sums<T: Tangential>(
     }
 }
 
-/// The panic of a pair that names a grain beyond the arrays, out of line:
-/// the loop then keeps its indices in registers.
-#[cold]
-#[inline(never)]
-fn bad_pair(i: usize, j: usize, n: usize) -> ! {
-    panic!("pair ({i}, {j}) of {n} grains")
-}
-
 /// `for k in 0..n { body }`, with `m` one of four interleaved [`Lane`]
 /// records that are merged at the end, so that the running extrema are no
 /// chain of dependent steps. The extremum of the same numbers in any order
@@ -286,43 +260,6 @@ macro_rules! moved_over {
         a.merge(d);
         a
     }};
-}
-
-/// The larger of `a` and `b`, as one compare and select; `a` when `b` is NaN.
-#[inline(always)]
-fn larger(a: Real, b: Real) -> Real {
-    if b > a {
-        b
-    } else {
-        a
-    }
-}
-
-/// The smaller of `a` and `b`, as one compare and select; `a` when `b` is NaN.
-#[inline(always)]
-fn smaller(a: Real, b: Real) -> Real {
-    if b < a {
-        b
-    } else {
-        a
-    }
-}
-
-/// One lane of an update loop's accumulators. All of them are floating
-/// point, so that the loop body needs neither branches nor moves to integer
-/// registers: `x · 0` is `0` for a finite `x` and NaN otherwise, and a sum
-/// of such terms is NaN exactly when one of them is.
-#[derive(Clone, Copy, Debug)]
-struct Lane {
-    /// Largest squared displacement (non-finite ones are left to `nan`).
-    max_dx2: Real,
-    /// NaN once a squared displacement plus squared speed was not finite.
-    nan: Real,
-    /// Bounding box of the moved positions (NaN coordinates skipped).
-    lo: V2,
-    hi: V2,
-    /// NaN once a moved position may have been not finite.
-    pos_nan: Real,
 }
 
 /// The arrays of a run of active grains that the AB2 update reads and
@@ -383,82 +320,6 @@ impl Ab2Run<'_> {
             lane.check(update::ab2_spin(h, angle, omega, alpha, pw, pal));
         }
         lane
-    }
-}
-
-impl Lane {
-    const EMPTY: Lane = Lane {
-        max_dx2: 0.0,
-        nan: 0.0,
-        lo: V2::new(Real::INFINITY, Real::INFINITY),
-        hi: V2::new(Real::NEG_INFINITY, Real::NEG_INFINITY),
-        pos_nan: 0.0,
-    };
-
-    /// Account for one grain's squared displacement and squared speed.
-    #[inline(always)]
-    fn add(&mut self, dx2: Real, v2: Real) {
-        self.max_dx2 = larger(self.max_dx2, dx2);
-        self.nan += (dx2 + v2) * 0.0;
-    }
-
-    /// Account for one more value that must stay finite.
-    #[inline(always)]
-    fn check(&mut self, x: Real) {
-        self.nan += x * 0.0;
-    }
-
-    /// Account for one grain's new position.
-    #[inline(always)]
-    fn place(&mut self, p: V2) {
-        self.lo = V2::new(smaller(self.lo.x, p.x), smaller(self.lo.y, p.y));
-        self.hi = V2::new(larger(self.hi.x, p.x), larger(self.hi.y, p.y));
-        self.pos_nan += (p.x + p.y) * 0.0;
-    }
-
-    #[inline(always)]
-    fn merge(&mut self, o: Lane) {
-        self.max_dx2 = larger(self.max_dx2, o.max_dx2);
-        self.nan += o.nan;
-        self.lo = V2::new(smaller(self.lo.x, o.lo.x), smaller(self.lo.y, o.lo.y));
-        self.hi = V2::new(larger(self.hi.x, o.hi.x), larger(self.hi.y, o.hi.y));
-        self.pos_nan += o.pos_nan;
-    }
-
-    /// The record of the loop. Some grain may be outside `keep` when the box
-    /// of the positions is not inside it (the box holds `|y| ≤ Y` for all
-    /// its points when it holds it for both corners), or when a position may
-    /// not be finite (it is in no box).
-    fn moved(self, keep: &ExitBox) -> Moved {
-        let placed = self.lo.x <= self.hi.x;
-        Moved {
-            max_dx2: self.max_dx2,
-            bad: self.nan.is_nan(),
-            outside: self.pos_nan.is_nan()
-                || (placed && !(keep.contains(self.lo) && keep.contains(self.hi))),
-        }
-    }
-}
-
-/// What a position update reports, accumulated without branches so that
-/// the update loops stay straight-line code.
-#[derive(Clone, Copy, Debug, Default)]
-struct Moved {
-    /// Largest squared displacement (non-finite ones are left to `bad`).
-    max_dx2: Real,
-    /// Some displacement or speed is not finite.
-    bad: bool,
-    /// Some grain may be outside the exit box.
-    outside: bool,
-}
-
-impl Moved {
-    /// Take in another record.
-    #[inline(always)]
-    fn merge(&mut self, o: Moved) {
-        self.max_dx2 = larger(self.max_dx2, o.max_dx2);
-        self.bad |= o.bad;
-        self.outside |= o.outside;
     }
 }
 

@@ -555,7 +555,7 @@ impl System {
         let part_a: Vec<Partial> = {
             let lens = (g.acc.len(), g.alpha.len());
             let (acc, alpha) = (Shared(g.acc.as_mut_ptr()), Shared(g.alpha.as_mut_ptr()));
-            let k = super::Kinematics {
+            let k = sweep::Kinematics {
                 pos: &g.pos,
                 vel: &g.vel,
                 rad: &g.radius,
@@ -691,7 +691,7 @@ impl System {
             // As in `ab2_update`: v = v(n−1) = V and a = a(n−1) = 0.
             let vc = self.nlist.cruise.vel;
             let mut m = self.cruise_move(k0, h * (3.0 * vc - vc));
-            m.merge(super::Moved {
+            m.merge(super::lane::Moved {
                 max_dx2,
                 bad,
                 outside: false,
@@ -744,7 +744,7 @@ impl System {
         // As in `verlet_kick_drift`: a = 0, so v stays V.
         let vc = self.nlist.cruise.vel;
         let mut m = self.cruise_move(k0, dt * (vc + h * V2::ZERO));
-        m.merge(super::Moved {
+        m.merge(super::lane::Moved {
             max_dx2,
             bad,
             outside: false,

@@ -26,9 +26,30 @@
 //! list order, as a loop of one pass does, so the forces and the histories
 //! are that loop's bits (`tests::three_passes_match_one`).
 
-use super::Kinematics;
-use crate::dem::contact::{self, LawCoefficients, Tangential};
+use crate::dem::contact::{self, LawCoefficients, Side, Tangential};
 use crate::math::{Real, V2};
+
+/// The grain state the contact loop reads.
+#[derive(Clone, Copy)]
+pub(super) struct Kinematics<'a> {
+    pub(super) pos: &'a [V2],
+    pub(super) vel: &'a [V2],
+    pub(super) rad: &'a [Real],
+    pub(super) omega: &'a [Real],
+}
+
+impl Kinematics<'_> {
+    /// Grain `k` as one side of a contact (no spin without friction).
+    #[inline(always)]
+    pub(super) fn side<T: Tangential>(&self, k: usize) -> Side {
+        Side {
+            pos: self.pos[k],
+            vel: self.vel[k],
+            omega: if T::ON { self.omega[k] } else { 0.0 },
+            radius: self.rad[k],
+        }
+    }
+}
 
 /// What is kept per listed pair while the list stays the same: `Ri + Rj`
 /// and `2 min(Ri, Rj)`, for the list of `kept_for`
@@ -247,10 +268,18 @@ pub(super) fn sums<T: Tangential, S: Sink>(
     portable::sums::<T, S>(law, pairs, r, done, k, xi, t, out, worst);
 }
 
+/// The panic of a pair that names a grain beyond the arrays, out of line:
+/// the loop then keeps its indices in registers.
+#[cold]
+#[inline(never)]
+fn bad_pair(i: usize, j: usize, n: usize) -> ! {
+    panic!("pair ({i}, {j}) of {n} grains")
+}
+
 /// The panic of a pair that names a grain beyond the arrays.
 fn check(i: usize, j: usize, n: usize) {
     if i >= n || j >= n {
-        super::bad_pair(i, j, n);
+        bad_pair(i, j, n);
     }
 }
 

@@ -6,7 +6,7 @@
 //! one per component of the four grains. The rotations keep four NaN sums,
 //! one per grain of a group, so that no sum chains every grain to the last.
 
-use super::{larger, smaller, Lane};
+use super::lane::{larger, smaller, Lane};
 use crate::math::{Real, V2};
 
 /// Four grains' [`Lane`]s side by side, as eight slots in the layout of
