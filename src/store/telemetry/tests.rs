@@ -333,9 +333,7 @@ fn damaged_files_are_errors_naming_the_file() {
     let mut bytes = std::fs::read(&path).unwrap();
     let missing = dir.path().join("missing.mcap");
     let err = read_all(&missing).unwrap_err();
-    assert!(
-        matches!(err, TelemetryError::Io { .. }) && err.to_string().contains("missing.mcap")
-    );
+    assert!(matches!(err, TelemetryError::Io { .. }) && err.to_string().contains("missing.mcap"));
     // Truncated (a segment cut off by a crash).
     let cut = dir.path().join("cut.mcap");
     std::fs::write(&cut, &bytes[..bytes.len() - 20]).unwrap();
