@@ -100,12 +100,22 @@ pub enum TelemetryError {
     },
     /// The MCAP library rejected a write, or could not read the file (bad magic, CRC
     /// mismatch, truncated record, …).
-    #[error("telemetry file {}: MCAP: {message}", path.display())]
+    #[error("telemetry file {}: MCAP: {source}", path.display())]
     Mcap {
         /// The file.
         path: PathBuf,
         /// What the MCAP library reported.
-        message: String,
+        source: McapError,
+    },
+    /// An earlier failed write gave the writer up (see [`TelemetryWriter`]), so the segment
+    /// takes no more data.
+    #[error(
+        "telemetry file {}: MCAP: an earlier write failed; the segment takes no more data",
+        path.display()
+    )]
+    Poisoned {
+        /// The file.
+        path: PathBuf,
     },
     /// A message could not be encoded to, or decoded from, JSON.
     #[error("telemetry file {}: topic {topic}: JSON: {source}", path.display())]
@@ -291,9 +301,9 @@ fn mcap_err(path: &Path) -> impl FnOnce(McapError) -> TelemetryError + '_ {
             path: path.to_path_buf(),
             source,
         },
-        e => TelemetryError::Mcap {
+        source => TelemetryError::Mcap {
             path: path.to_path_buf(),
-            message: e.to_string(),
+            source,
         },
     }
 }
@@ -461,9 +471,8 @@ fn abandon(writer: Writer<BufWriter<File>>) {
 
 /// The error of a call on a writer that an earlier failure gave up.
 fn failed_before(path: &Path) -> TelemetryError {
-    TelemetryError::Mcap {
+    TelemetryError::Poisoned {
         path: path.to_path_buf(),
-        message: "an earlier write failed; the segment takes no more data".into(),
     }
 }
 
