@@ -135,6 +135,15 @@ const TEMP_SUFFIX: &str = ".tmp";
 /// How many checkpoints a write leaves in the directory.
 const KEEP: usize = 2;
 
+/// The cause an error keeps: another library's error, or a message.
+type Cause = Box<dyn std::error::Error + Send + Sync>;
+
+/// The state could not be encoded: the encoder's error, kept as the cause of the
+/// [`io::ErrorKind::InvalidInput`] error that [`CheckpointDir::write`] reports.
+#[derive(Debug, thiserror::Error)]
+#[error("cannot encode the state: {0}")]
+struct Unencodable(#[source] Cause);
+
 /// Errors of checkpoint writing and loading; every variant names the file.
 #[derive(Debug, thiserror::Error)]
 pub enum CheckpointError {
@@ -155,6 +164,10 @@ pub enum CheckpointError {
         path: PathBuf,
         /// What is wrong with it.
         reason: String,
+        /// The decoder's error (bincode's, or zstd's within it), when the payload did not
+        /// decode.
+        #[source]
+        source: Option<Box<dyn std::error::Error + Send + Sync>>,
     },
     /// The newest intact checkpoint was written by another format or physics version or
     /// belongs to another job; the caller restarts the job from the beginning.
@@ -261,15 +274,18 @@ impl CheckpointDir {
         state: &T,
     ) -> Result<PathBuf, CheckpointError> {
         let final_path = self.path_of(header.step);
-        let invalid = |message: String| CheckpointError::Io {
+        let invalid = |cause: Cause| CheckpointError::Io {
             path: final_path.clone(),
-            source: io::Error::new(io::ErrorKind::InvalidInput, message),
+            source: io::Error::new(io::ErrorKind::InvalidInput, cause),
         };
         if header.format_version != FORMAT_VERSION {
-            return Err(invalid(format!(
-                "header.format_version is {} but this build writes format version {FORMAT_VERSION}",
-                header.format_version
-            )));
+            return Err(invalid(
+                format!(
+                    "header.format_version is {} but this build writes format version {FORMAT_VERSION}",
+                    header.format_version
+                )
+                .into(),
+            ));
         }
         // A poisoned lock only means a panic during an earlier write: the buffer is
         // cleared before use all the same.
@@ -279,14 +295,14 @@ impl CheckpointDir {
             .lock()
             .unwrap_or_else(std::sync::PoisonError::into_inner);
         encode_container_into(&mut bytes, header, |out| {
-            let fail = |e: &dyn std::fmt::Display| format!("cannot encode the state: {e}");
-            let zstd = zstd::Encoder::new(out, ZSTD_LEVEL).map_err(|e| fail(&e))?;
+            let fail = |e: Cause| -> Cause { Box::new(Unencodable(e)) };
+            let zstd = zstd::Encoder::new(out, ZSTD_LEVEL).map_err(|e| fail(e.into()))?;
             // bincode writes value by value: buffered, so that zstd takes large blocks.
             let mut w = io::BufWriter::with_capacity(1 << 16, zstd);
             bincode::serde::encode_into_std_write(state, &mut w, bincode::config::standard())
-                .map_err(|e| fail(&e))?;
-            let zstd = w.into_inner().map_err(|e| fail(e.error()))?;
-            zstd.finish().map(|_| ()).map_err(|e| fail(&e))
+                .map_err(|e| fail(e.into()))?;
+            let zstd = w.into_inner().map_err(|e| fail(e.into_error().into()))?;
+            zstd.finish().map(|_| ()).map_err(|e| fail(e.into()))
         })
         .map_err(invalid)?;
 
@@ -359,7 +375,7 @@ impl CheckpointDir {
         let mut entries = self.list_steps()?;
         entries.retain(|(step, _)| *step <= max_step);
         let mut warnings = Vec::new();
-        let mut newest_damage: Option<(PathBuf, String)> = None;
+        let mut newest_damage: Option<(PathBuf, Damage)> = None;
         let mut damaged = 0usize;
         for (step, path) in entries.iter().rev() {
             let bytes = match fs::read(path) {
@@ -386,25 +402,27 @@ impl CheckpointDir {
                         expected_job: job_id.to_owned(),
                     });
                 }
-                Err(reason) => {
+                Err(damage) => {
+                    let reason = &damage.reason;
                     warnings.push(format!(
                         "checkpoint {} is damaged ({reason}); skipped it, trying the previous one",
                         path.display()
                     ));
                     damaged += 1;
-                    newest_damage.get_or_insert_with(|| (path.clone(), reason));
+                    newest_damage.get_or_insert_with(|| (path.clone(), damage));
                 }
             }
         }
         match newest_damage {
             None => Ok(None),
-            Some((path, reason)) => Err(CheckpointError::Corrupt {
+            Some((path, Damage { reason, source })) => Err(CheckpointError::Corrupt {
                 path,
                 reason: if damaged > 1 {
                     format!("{reason} (all {damaged} checkpoints present are damaged)")
                 } else {
                     format!("{reason} (it is the only checkpoint present)")
                 },
+                source,
             }),
         }
     }
@@ -524,7 +542,7 @@ fn is_temp_name(name: &str) -> bool {
 
 /// The whole file for `header` (its `format_version` written as given) and `payload`.
 #[cfg(test)]
-fn encode_container(header: &Header, payload: &[u8]) -> Result<Vec<u8>, String> {
+fn encode_container(header: &Header, payload: &[u8]) -> Result<Vec<u8>, Cause> {
     let mut out = Vec::new();
     encode_container_into(&mut out, header, |o| {
         o.extend_from_slice(payload);
@@ -539,8 +557,8 @@ fn encode_container(header: &Header, payload: &[u8]) -> Result<Vec<u8>, String> 
 fn encode_container_into(
     out: &mut Vec<u8>,
     header: &Header,
-    payload: impl FnOnce(&mut Vec<u8>) -> Result<(), String>,
-) -> Result<(), String> {
+    payload: impl FnOnce(&mut Vec<u8>) -> Result<(), Cause>,
+) -> Result<(), Cause> {
     let job = header.job_id.as_bytes();
     let job_len = u32::try_from(job.len()).map_err(|_| {
         format!(
@@ -690,6 +708,22 @@ fn parse_container(bytes: &[u8]) -> Result<(Header, Option<&[u8]>), String> {
     Ok((header, payload))
 }
 
+/// Why a checkpoint file is damaged: the reason, and the decoder's error when the payload
+/// did not decode.
+struct Damage {
+    reason: String,
+    source: Option<Cause>,
+}
+
+impl From<String> for Damage {
+    fn from(reason: String) -> Self {
+        Damage {
+            reason,
+            source: None,
+        }
+    }
+}
+
 /// What a checkpoint file holds, from the loader's point of view.
 enum Decoded<T> {
     /// Intact, compatible and decoded.
@@ -705,13 +739,14 @@ fn decode_checkpoint<T: serde::de::DeserializeOwned>(
     name_step: u64,
     physics_version: u32,
     job_id: &str,
-) -> Result<Decoded<T>, String> {
+) -> Result<Decoded<T>, Damage> {
     let (header, payload) = parse_container(bytes)?;
     if header.step != name_step {
         return Err(format!(
             "the file name says step {name_step} but the header says step {}",
             header.step
-        ));
+        )
+        .into());
     }
     let payload = match payload {
         Some(payload) if header.physics_version == physics_version && header.job_id == job_id => {
@@ -723,28 +758,36 @@ fn decode_checkpoint<T: serde::de::DeserializeOwned>(
     let fail = |e: &dyn std::fmt::Display| {
         format!("the payload does not decode as the expected state: {e}")
     };
+    // The decoder's error, kept as the cause.
+    let undecodable = |e: Cause| Damage {
+        reason: fail(&e),
+        source: Some(e),
+    };
     if header.format_version == OLDEST_READ_VERSION {
-        let (state, used): (T, usize) =
-            bincode::serde::decode_from_slice(payload, config).map_err(|e| fail(&e))?;
+        let (state, used): (T, usize) = bincode::serde::decode_from_slice(payload, config)
+            .map_err(|e| undecodable(e.into()))?;
         if used != payload.len() {
             return Err(fail(&format!(
                 "{} of its {} bytes are left over",
                 payload.len() - used,
                 payload.len()
-            )));
+            ))
+            .into());
         }
         return Ok(Decoded::Usable(header, state));
     }
-    let mut zstd = zstd::Decoder::with_buffer(payload).map_err(|e| fail(&e))?;
-    let state: T = bincode::serde::decode_from_std_read(&mut zstd, config).map_err(|e| fail(&e))?;
+    let mut zstd = zstd::Decoder::with_buffer(payload).map_err(|e| undecodable(e.into()))?;
+    let state: T = bincode::serde::decode_from_std_read(&mut zstd, config)
+        .map_err(|e| undecodable(e.into()))?;
     let mut rest = Vec::new();
     let left = io::Read::read_to_end(&mut io::Read::take(&mut zstd, 1 << 20), &mut rest)
-        .map_err(|e| fail(&e))?;
+        .map_err(|e| undecodable(e.into()))?;
     if left > 0 {
         return Err(fail(&format!(
             "{left}{} bytes of the decompressed payload are left over",
             if left == 1 << 20 { " or more" } else { "" }
-        )));
+        ))
+        .into());
     }
     Ok(Decoded::Usable(header, state))
 }

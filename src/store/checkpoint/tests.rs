@@ -275,7 +275,7 @@ fn all_damaged_is_corrupt_of_the_newest() {
     b2[50] ^= 1;
     fs::write(&p2, &b2).unwrap();
     match dir.load_latest::<State>(PHYS, JOB) {
-        Err(CheckpointError::Corrupt { path, reason }) => {
+        Err(CheckpointError::Corrupt { path, reason, .. }) => {
             assert_eq!(path, p2);
             assert!(reason.contains("XXH3-128 checksum mismatch"), "{reason}");
         }
@@ -362,7 +362,8 @@ fn other_job_or_format_is_incompatible() {
     bad[n - 40] ^= 1;
     let why = decode_checkpoint::<State>(&bad, 400, PHYS, JOB)
         .err()
-        .unwrap();
+        .unwrap()
+        .reason;
     assert!(why.contains("SHA-256 checksum mismatch"), "{why}");
     // Writing with a foreign format version is refused.
     let err = dir.write(&future, &state(0)).unwrap_err();
@@ -391,7 +392,8 @@ fn format_4_with_its_payload_uncompressed_is_still_read() {
     let bytes = encode_container(&v4, &longer).unwrap();
     let why = decode_checkpoint::<State>(&bytes, 500, PHYS, JOB)
         .err()
-        .unwrap();
+        .unwrap()
+        .reason;
     assert!(
         why.contains("1 of its") && why.contains("left over"),
         "{why}"
@@ -400,7 +402,8 @@ fn format_4_with_its_payload_uncompressed_is_still_read() {
     let bytes = encode_container(&header(500), &raw).unwrap();
     let why = decode_checkpoint::<State>(&bytes, 500, PHYS, JOB)
         .err()
-        .unwrap();
+        .unwrap()
+        .reason;
     assert!(why.contains("does not decode"), "{why}");
 }
 
