@@ -1,5 +1,14 @@
-//! The library's one error type. Every variant names the file, job or
-//! quantity involved and, where it can, the fix.
+//! The library's errors. [`Error`] is the top-level type, the one most of
+//! the library returns. Each store has an error type of its own that keeps
+//! its cause (the I/O, HDF5, MCAP, JSON, bincode or zstd error) as its
+//! source: the frame files' error, the checkpoints'
+//! [`CheckpointError`](crate::store::checkpoint::CheckpointError) and the
+//! telemetry's [`TelemetryError`](crate::store::telemetry::TelemetryError);
+//! [`Error`] carries each of them whole, in [`Error::Frames`],
+//! [`Error::Checkpoint`] and [`Error::Telemetry`]. The figures and the curve
+//! fits report errors of their own (`FigureError`, `FitError`), which
+//! [`Error`] does not carry. Every variant names the file, job or quantity
+//! involved and, where it can, the fix.
 
 use std::path::PathBuf;
 
@@ -32,16 +41,23 @@ pub enum Error {
     Interrupted(String),
     /// A checkpoint could not be written or read.
     #[error("checkpoint: {0}")]
-    Checkpoint(String),
+    Checkpoint(#[from] crate::store::checkpoint::CheckpointError),
     /// Telemetry could not be written.
     #[error("telemetry: {0}")]
-    Telemetry(String),
+    Telemetry(#[from] crate::store::telemetry::TelemetryError),
     /// A command-line value is out of range.
     #[error("{0}")]
     Usage(String),
-    /// Worker threads could not be started.
-    #[error("threads: {0}")]
-    Threads(String),
+    /// Worker threads could not be started, or their setting is not valid.
+    #[error("threads: {message}")]
+    Threads {
+        /// What failed and how to fix it.
+        message: String,
+        /// The cause: rayon's error when the pool could not be built, the
+        /// environment's or the parser's when a setting could not be read.
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
     /// The simulation left the bounds of numerical health; nothing after it was written.
     #[error("numerical health: at step {step} (t = {time:.4}), {quantity} = {value:.6e} exceeds its bound {bound:.6e}; grains {grains:?}. {hint}")]
     Health {

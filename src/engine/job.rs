@@ -65,16 +65,21 @@ impl JobPool {
 pub fn parallel_min_active() -> Result<usize> {
     match std::env::var(PARALLEL_MIN_ACTIVE_VAR) {
         Err(std::env::VarError::NotPresent) => Ok(PARALLEL_MIN_ACTIVE),
-        Ok(v) => v.trim().parse().map_err(|_| {
-            Error::Threads(format!(
+        Ok(v) => v
+            .trim()
+            .parse()
+            .map_err(|e: std::num::ParseIntError| Error::Threads {
+                message: format!(
                 "environment variable {PARALLEL_MIN_ACTIVE_VAR} = `{v}` is not a whole number of \
                  grains; unset it (default {PARALLEL_MIN_ACTIVE}) or give e.g. 0 to use the \
                  threads at every step"
-            ))
+            ),
+                source: e.into(),
+            }),
+        Err(e) => Err(Error::Threads {
+            message: format!("environment variable {PARALLEL_MIN_ACTIVE_VAR}: {e}; unset it"),
+            source: e.into(),
         }),
-        Err(e) => Err(Error::Threads(format!(
-            "environment variable {PARALLEL_MIN_ACTIVE_VAR}: {e}; unset it"
-        ))),
     }
 }
 
@@ -88,7 +93,10 @@ pub fn job_pool(threads: usize) -> Result<Option<JobPool>> {
         .num_threads(threads)
         .thread_name(|k| format!("granjet-step-{k}"))
         .build()
-        .map_err(|e| Error::Threads(format!("cannot start {threads} threads for a job: {e}")))?;
+        .map_err(|e| Error::Threads {
+            message: format!("cannot start {threads} threads for a job: {e}"),
+            source: e.into(),
+        })?;
     Ok(Some(JobPool { pool, min_active }))
 }
 

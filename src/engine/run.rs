@@ -156,7 +156,7 @@ fn io<'a>(op: &'a str, path: &'a Path) -> impl FnOnce(std::io::Error) -> Error +
 }
 
 fn ck_err(e: CheckpointError) -> Error {
-    Error::Checkpoint(e.to_string())
+    Error::Checkpoint(e)
 }
 
 /// A checkpoint error of `op`: a storage failure when it is one.
@@ -179,7 +179,7 @@ fn tel_at(op: &str) -> impl FnOnce(telemetry::TelemetryError) -> Error + '_ {
                 return storage(f);
             }
         }
-        Error::Telemetry(e.to_string())
+        Error::Telemetry(e)
     }
 }
 
