@@ -500,3 +500,35 @@ fn arbitrary_bytes_never_panic() {
         assert!(decode_checkpoint::<Vec<Vec<u8>>>(&bytes, 0, PHYS, JOB).is_err());
     }
 }
+
+/// The errors keep their causes: the decoder's error under a payload that does not decode,
+/// and the encoder's under a state that cannot be encoded, each also in the message.
+#[test]
+fn errors_keep_their_causes() {
+    use std::error::Error as _;
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = CheckpointDir::new(tmp.path());
+    dir.write(&header(1), &"just a string").unwrap();
+    let err = dir.load_latest::<State>(PHYS, JOB).unwrap_err();
+    let cause = err.source().expect("the decoder's error");
+    assert!(err.to_string().contains(&cause.to_string()), "{err}");
+
+    struct Refuses;
+    impl Serialize for Refuses {
+        fn serialize<S: serde::Serializer>(&self, _: S) -> Result<S::Ok, S::Error> {
+            Err(serde::ser::Error::custom("refused by the test"))
+        }
+    }
+    let err = dir.write(&header(2), &Refuses).unwrap_err();
+    assert!(
+        matches!(&err, CheckpointError::Io { source, .. } if source.kind() == io::ErrorKind::InvalidInput),
+        "{err}"
+    );
+    assert!(
+        err.to_string().contains("cannot encode the state: "),
+        "{err}"
+    );
+    let io = err.source().expect("the I/O error");
+    let cause = io.source().expect("the encoder's error");
+    assert!(cause.to_string().contains("refused by the test"), "{cause}");
+}

@@ -350,6 +350,7 @@ fn damaged_files_are_errors_naming_the_file() {
         assert!(matches!(err, TelemetryError::Mcap { .. }), "{err}");
         assert!(err.to_string().contains("flipped.mcap"), "{err}");
         assert!(err.to_string().contains("CRC"), "{err}");
+        assert!(std::error::Error::source(&err).is_some(), "{err}");
         bytes[at] ^= 1;
     }
 }
