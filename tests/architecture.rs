@@ -1,17 +1,24 @@
-//! The shape of `src/`: no file is over 1,200 lines, and no files import each
-//! other in a loop.
+//! The shape of `src/`: no file is over 1,200 lines, no files import each
+//! other in a loop, and the library's top-level modules are layers, each
+//! importing only those below it ([`LAYERS`], as `lib.rs` and `DESIGN.md` list them).
 //!
 //! An import is a `crate::…`, `super::…` or `self::…` path in code (a `use`
 //! line, `pub use` included, or a path in an expression or a type), resolved to
 //! the file that defines the module it names; `mod` lines, comments (doc links
-//! among them) and strings are not imports. `main.rs` is the binary's crate and
-//! is left out.
+//! among them) and strings are not imports. `main.rs` and `cli/` are the
+//! binary's crate, on top of every layer, and are left out of the graph.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 /// The longest a file of `src/` may be; tests go to a sibling `tests.rs`.
 const MAX_LINES: usize = 1200;
+
+/// The library's top-level modules, from the bottom layer up.
+const LAYERS: &[&str] = &[
+    "math", "dem", "store", "error", "measure", "scene", "campaign", "schema", "export", "engine",
+    "reduce", "figures",
+];
 
 /// Every `.rs` file under `dir`.
 fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
@@ -293,7 +300,7 @@ fn src() -> PathBuf {
 fn library_files() -> Vec<PathBuf> {
     let mut files = Vec::new();
     rust_files(&src(), &mut files);
-    files.retain(|f| f != &src().join("main.rs"));
+    files.retain(|f| f != &src().join("main.rs") && !f.starts_with(src().join("cli")));
     files.sort();
     files
 }
@@ -412,6 +419,39 @@ fn no_files_of_src_import_each_other_in_a_loop() {
         found.is_empty(),
         "import loops in src/:\n{}",
         found.join("\n")
+    );
+}
+
+#[test]
+fn each_module_imports_only_the_layers_below_it() {
+    let src = &src();
+    let layer = |f: &Path| -> (String, Option<usize>) {
+        let m = module_of(src, f);
+        let top = m.first().cloned().unwrap_or_else(|| "lib".into());
+        let at = LAYERS.iter().position(|l| *l == top);
+        (top, at)
+    };
+    let mut wrong = Vec::new();
+    for (a, to) in import_graph() {
+        let (ta, la) = layer(&a);
+        for b in to {
+            let (tb, lb) = layer(&b);
+            match (la, lb) {
+                (Some(x), Some(y)) if y > x => wrong.push(format!(
+                    "{} imports {} ({ta} is below {tb})",
+                    a.strip_prefix(src).unwrap().display(),
+                    b.strip_prefix(src).unwrap().display()
+                )),
+                (None, _) if ta != "lib" => wrong.push(format!("{ta}: not in LAYERS")),
+                _ => {}
+            }
+        }
+    }
+    wrong.dedup();
+    assert!(
+        wrong.is_empty(),
+        "imports against the layers:\n{}",
+        wrong.join("\n")
     );
 }
 

@@ -216,7 +216,8 @@ fn run_one(
         f.rerun = Some(rerun(c, results));
     }
     if let Err(e) = &mut r {
-        let marked = write_atomic(&dir.join("FAILED"), format!("{e}\n").as_bytes()).map_err(Error::from);
+        let marked =
+            write_atomic(&dir.join("FAILED"), format!("{e}\n").as_bytes()).map_err(Error::from);
         if let (Err(m), Error::Storage(f)) = (marked, e) {
             // On a read-only or vanished filesystem even FAILED cannot be
             // written: the reason goes to stderr and the run summary only.

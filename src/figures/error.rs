@@ -1,13 +1,13 @@
 //! Why the figures could not be written, and the two ways an input fails.
 
-use std::fmt;
 use std::path::{Path, PathBuf};
 
 /// Why the figures could not be written.
-#[derive(Clone, Debug, PartialEq, Eq)]
+#[derive(Debug, thiserror::Error)]
 pub enum FigureError {
     /// An input file exists but is malformed (no header, missing column,
     /// unparsable number, bad JSON).
+    #[error("{}: {message}; rerun granjet reduce", path.display())]
     Input {
         /// The offending file.
         path: PathBuf,
@@ -15,41 +15,27 @@ pub enum FigureError {
         message: String,
     },
     /// Reading an input or writing an output failed.
+    #[error("{}: {source}", path.display())]
     Io {
         /// The file or directory concerned.
         path: PathBuf,
         /// The operating-system error.
-        message: String,
+        source: std::io::Error,
     },
     /// Rendering a figure failed.
+    #[error("figure {figure}: {source}")]
     Render {
         /// File stem of the figure.
         figure: String,
         /// The renderer's error.
-        message: String,
+        source: super::plot::PlotError,
     },
 }
-
-impl fmt::Display for FigureError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            FigureError::Input { path, message } => {
-                write!(f, "{}: {message}; rerun granjet reduce", path.display())
-            }
-            FigureError::Io { path, message } => write!(f, "{}: {message}", path.display()),
-            FigureError::Render { figure, message } => {
-                write!(f, "figure {figure}: {message}")
-            }
-        }
-    }
-}
-
-impl std::error::Error for FigureError {}
 
 pub(super) fn io_err(path: &Path, e: std::io::Error) -> FigureError {
     FigureError::Io {
         path: path.to_path_buf(),
-        message: e.to_string(),
+        source: e,
     }
 }
 

@@ -31,7 +31,6 @@ mod tables;
 mod time_series;
 
 use std::fs;
-use std::io::Write;
 use std::path::Path;
 
 use error::io_err;
@@ -81,7 +80,7 @@ pub fn write_all(reduce_dir: &Path, out_dir: &Path) -> Result<FiguresReport, Fig
     for out in &c.outs {
         let render = |e: plot::PlotError| FigureError::Render {
             figure: out.stem.clone(),
-            message: e.to_string(),
+            source: e,
         };
         // SVG text is laid out by the viewer: put the mark back after its base
         let svg = csv_text(&render_svg(&out.figure).map_err(render)?);
@@ -97,22 +96,10 @@ pub fn write_all(reduce_dir: &Path, out_dir: &Path) -> Result<FiguresReport, Fig
     })
 }
 
-/// Writes `bytes` to `dir/name` via `dir/.name.tmp` and a rename.
+/// Writes `bytes` to `dir/name` atomically ([`crate::store::atomic::write_atomic`]).
 fn write_atomic(dir: &Path, name: &str, bytes: &[u8]) -> Result<(), FigureError> {
-    let tmp = dir.join(format!(".{name}.tmp"));
-    let dst = dir.join(name);
-    let res = (|| -> std::io::Result<()> {
-        let mut f = fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        drop(f);
-        fs::rename(&tmp, &dst)
-    })();
-    if let Err(e) = res {
-        let _ = fs::remove_file(&tmp);
-        return Err(io_err(&dst, e));
-    }
-    Ok(())
+    crate::store::atomic::write_atomic(&dir.join(name), bytes)
+        .map_err(|e| io_err(&e.path, e.source))
 }
 
 #[cfg(test)]

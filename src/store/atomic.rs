@@ -14,8 +14,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), IoFailure> {
     ));
     let written = (|| {
         let mut f = std::fs::File::create(&tmp).map_err(IoFailure::of("create", &tmp))?;
-        f.write_all(bytes)
-            .map_err(IoFailure::of("write", &tmp))?;
+        f.write_all(bytes).map_err(IoFailure::of("write", &tmp))?;
         f.sync_all().map_err(IoFailure::of("sync", &tmp))?;
         std::fs::rename(&tmp, path).map_err(IoFailure::of("rename a file to", path))
     })();
