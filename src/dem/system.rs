@@ -4,6 +4,26 @@
 //! advances it by a number of steps; it picks the monomorphised loop for the
 //! scene's tangential law and integrator once, outside the loop, so a
 //! frictionless scene compiles without any history, torque or rotation work.
+//!
+//! A step: rebuild the pair list when the grains may have moved half a skin
+//! ([`crate::dem::neighbor`]), delete the grains that left since (closing up the
+//! arrays in order, the pairs renumbered and kept), evaluate the forces (the
+//! contact loop's passes in `system/sweep.rs`, then the plane, tethers, bonds and body
+//! forces), and integrate (AB2 four grains at a time in `system/update.rs`, or velocity
+//! Verlet, kick–drift–force–kick with the forces on the half-step velocity).
+//!
+//! The cruising block takes the one displacement the general update would
+//! give each of its grains, owed and made later ([`crate::dem::lag`]). Its exit
+//! check is its bounding box moved with it, which is exact since rounding is
+//! monotonic (the smallest moved position is the moved smallest one); only a
+//! box that is not inside the exit box sends the block through the per-grain
+//! test. The displacement bound, exits and non-finite values are tracked
+//! inside the integration loop as straight-line code over interleaved records
+//! (`system/lane.rs`): floating point only, `x · 0` is NaN exactly when `x` is not
+//! finite, and a running maximum through every grain would chain each
+//! iteration to the last. With a thread pool the same arithmetic runs in
+//! `system/par.rs`, in the serial order for every grain, so any thread count gives the
+//! serial bits.
 
 use crate::dem::bonds::{bond_energy, bond_force, tether_energy, tether_force, Bond, Tether};
 use crate::dem::contact::{
