@@ -1,10 +1,9 @@
 //! The library's errors. [`Error`] is the top-level type, the one most of
 //! the library returns. Each store has an error type of its own that keeps
 //! its cause (the I/O, HDF5, MCAP, JSON, bincode or zstd error) as its
-//! source: the frame files' error, the checkpoints'
-//! [`CheckpointError`](crate::store::checkpoint::CheckpointError) and the
-//! telemetry's [`TelemetryError`](crate::store::telemetry::TelemetryError);
-//! [`Error`] carries each of them whole, in [`Error::Frames`],
+//! source: the frame files' [`H5mdError`], the checkpoints'
+//! [`CheckpointError`] and the telemetry's [`TelemetryError`]; [`Error`]
+//! carries each of them whole, in [`Error::Frames`],
 //! [`Error::Checkpoint`] and [`Error::Telemetry`]. The figures and the curve
 //! fits report errors of their own (`FigureError`, `FitError`), which
 //! [`Error`] does not carry. Every variant names the file, job or quantity

@@ -104,7 +104,7 @@ pub struct RunContext<'a> {
 }
 
 /// Run (or resume from its newest good checkpoint) the job `spec`, built as
-/// `scene`, in `ctx.dir` (see [`JobDir::open`]).
+/// `scene`, in `ctx.dir` (resume and products: [`crate::engine::jobdir`]).
 ///
 /// When the storage fails ([`Error::Storage`]: full, read-only, removed, …)
 /// the job stops, keeps its checkpoints, removes what a resume would discard
