@@ -88,8 +88,16 @@ const MISTAKES: &[(&str, &str, &str, &[&str])] = &[
     (
         "phi0 = [0.5, 0.9]",
         "phi0 = [0.5, 0.5]",
-        "21:1",
-        &["axes.phi0", "twice"],
+        "21:14",
+        &["axes.phi0[1]", "twice", "first as axes.phi0[0]"],
+    ),
+    (
+        // Regression: the location came from a search of the text, which found this
+        // comment's `phi0 =` before the key.
+        "phi0 = [0.5, 0.9]",
+        "# phi0 = the kept fraction of lattice sites\nphi0 = [0.5, 0.5]",
+        "22:14",
+        &["axes.phi0[1]", "twice"],
     ),
     (
         "dt_over_tc = 0.02",

@@ -298,7 +298,11 @@ fn check_axis<T: PartialEq + std::fmt::Debug>(
     }
     for (i, a) in v.iter().enumerate() {
         if v[..i].contains(a) {
-            return Err(fail(field, format!("value {a:?} is listed twice")));
+            let first = v.iter().position(|b| b == a).unwrap_or(0);
+            return Err(fail(
+                &format!("{field}[{i}]"),
+                format!("value {a:?} is listed twice (first as {field}[{first}]); remove one"),
+            ));
         }
     }
     Ok(())

@@ -144,36 +144,89 @@ fn char_count(valid: &[u8]) -> usize {
     std::str::from_utf8(valid).map_or(valid.len(), |s| s.chars().count())
 }
 
-/// Text location of a dotted key path (`axes.phi0`, `materials.soft`) in a
-/// TOML document, best effort, for mistakes found after parsing: the table
-/// header `[a.b]` itself, or the key `b = …` after the header `[a]` (or at
-/// the top, for a key of the root table).
-pub fn locate(text: &str, dotted: &str) -> Option<String> {
-    if dotted.is_empty() {
-        return None;
-    }
-    if let Some(i) = text.find(&format!("[{dotted}]")) {
-        return Some(super::line_col(text, i));
-    }
-    let (header, last) = dotted.rsplit_once('.').unwrap_or(("", dotted));
-    let start = if header.is_empty() {
-        0
-    } else {
-        match text.find(&format!("[{header}]")) {
-            Some(i) => i,
-            // A section written inline (`[a]` then `b = { c = … }`): find its parent.
-            None => return locate(text, header),
+/// Text location of a field path (`axes.phi0`, `axes.phi0[2]`,
+/// `materials.soft`, `axes.fields."wall.spacing"`) in a TOML document, for
+/// mistakes found after parsing: where the TOML parser saw the key (for a
+/// table, its header `[a.b]`; for an array element, the element). Keys are
+/// found through the parser's spans, so comments, strings and quoted keys are
+/// read as TOML reads them. `None` when the path is not in the document.
+pub fn locate(text: &str, field: &str) -> Option<String> {
+    use toml::de::{DeTable, DeValue};
+    let root = DeTable::parse(text).ok()?;
+    let mut table: &DeTable<'_> = root.get_ref();
+    let mut at: Option<usize> = None;
+    let mut value: Option<&toml::Spanned<DeValue<'_>>> = None;
+    for step in path_steps(field)? {
+        match step {
+            Step::Key(k) => {
+                if let Some(v) = value {
+                    table = match v.get_ref() {
+                        DeValue::Table(t) => t,
+                        _ => return None,
+                    };
+                }
+                let (key, v) = table.get_key_value(k.as_str())?;
+                at = Some(key.span().start);
+                value = Some(v);
+            }
+            Step::Index(n) => {
+                let DeValue::Array(a) = value?.get_ref() else {
+                    return None;
+                };
+                let v = a.get(n)?;
+                at = Some(v.span().start);
+                value = Some(v);
+            }
         }
+    }
+    let start = at?;
+    // A key inside a table's header (`[a.b]`, `[[a]]`): report the header's first `[`.
+    let line = text[..start].rfind('\n').map_or(0, |k| k + 1);
+    let prefix = &text[line..start];
+    let start = match prefix.find('[') {
+        Some(k) if prefix[..k].trim().is_empty() && !prefix.contains(']') => line + k,
+        _ => start,
     };
-    text[start..]
-        .match_indices(last)
-        .map(|(i, _)| start + i)
-        .find(|&i| {
-            let before = text[..i].chars().last();
-            matches!(before, None | Some('\n' | ' ' | '{' | ','))
-                && text[i + last.len()..].trim_start().starts_with('=')
-        })
-        .map(|i| super::line_col(text, i))
+    Some(super::line_col(text, start))
+}
+
+/// One step of a field path: a key, or an index into an array.
+enum Step {
+    Key(String),
+    Index(usize),
+}
+
+/// The steps of a field path: keys split at dots (a key may be quoted, `"a.b"`),
+/// each with optional `[n]` indices. `None` when it is not such a path.
+fn path_steps(field: &str) -> Option<Vec<Step>> {
+    let mut steps = Vec::new();
+    let mut rest = field;
+    while !rest.is_empty() {
+        let (key, after) = if let Some(quoted) = rest.strip_prefix('"') {
+            let end = quoted.find('"')?;
+            (&quoted[..end], &quoted[end + 1..])
+        } else {
+            let end = rest.find(['.', '[']).unwrap_or(rest.len());
+            (&rest[..end], &rest[end..])
+        };
+        if key.is_empty() {
+            return None;
+        }
+        steps.push(Step::Key(key.to_string()));
+        rest = after;
+        while let Some(inner) = rest.strip_prefix('[') {
+            let end = inner.find(']')?;
+            steps.push(Step::Index(inner[..end].parse().ok()?));
+            rest = &inner[end + 1..];
+        }
+        rest = match rest.strip_prefix('.') {
+            Some(r) if !r.is_empty() => r,
+            Some(_) => return None,
+            None if rest.is_empty() => rest,
+            None => return None,
+        };
+    }
+    (!steps.is_empty()).then_some(steps)
 }
 
 #[cfg(test)]
@@ -220,5 +273,25 @@ mod tests {
         assert_eq!(locate(t, "run").as_deref(), Some("5:1"));
         assert_eq!(locate(t, "name").as_deref(), Some("1:1"));
         assert_eq!(locate(t, "output.deflate"), None);
+    }
+
+    /// Regression: the key was found by searching the text, so a comment that named it
+    /// came first, and a quoted key was never found.
+    #[test]
+    fn locate_reads_the_toml_not_the_text() {
+        let t = "# phi0 = [0.5, 0.5] duplicates are refused\n[axes] # the axes\nseeds = [1]\n\
+                 phi0 = [0.5, 0.6,\n  0.5]\n[wall]\n\"tether.k\" = 3\n[materials.soft]\ntc = 0.1\n";
+        assert_eq!(locate(t, "axes.phi0").as_deref(), Some("4:1"));
+        assert_eq!(locate(t, "axes.phi0[2]").as_deref(), Some("5:3"));
+        assert_eq!(locate(t, "axes").as_deref(), Some("2:1"));
+        assert_eq!(locate(t, "wall.\"tether.k\"").as_deref(), Some("7:1"));
+        assert_eq!(locate(t, "materials.soft").as_deref(), Some("8:1"));
+        assert_eq!(locate(t, "materials.soft.tc").as_deref(), Some("9:1"));
+        assert_eq!(locate(t, "materials.hard"), None);
+        assert_eq!(locate(t, "axes.phi0[7]"), None);
+        assert_eq!(locate(t, "axes..phi0"), None);
+        // An inline table's key.
+        let t = "[template]\njet = { grains = 300, r_jet = 4.0 }\n";
+        assert_eq!(locate(t, "template.jet.r_jet").as_deref(), Some("2:23"));
     }
 }
