@@ -95,15 +95,18 @@ pub struct Template {
 pub struct JetTemplate {
     /// Jet grains kept, `N`.
     #[serde(default = "default_grains")]
+    #[schemars(range(min = 1, max = crate::scene::MAX_GRAINS))]
     pub grains: usize,
     /// Jet half-width (d).
     #[serde(default = "default_r_jet")]
+    #[schemars(range(min = 1))]
     pub r_jet: Real,
     /// Target half-width (d); default `2.2 R_jet`.
     #[serde(default)]
     pub r_tar: Option<Real>,
     /// Lattice spacing (d).
     #[serde(default = "default_spacing")]
+    #[schemars(range(min = 1))]
     pub spacing: Real,
     /// Exit box; default from the jet's length.
     #[serde(default)]
@@ -128,15 +131,19 @@ impl Default for JetTemplate {
 pub struct NamedMaterial {
     /// `kn` (with `eta_n`).
     #[serde(default)]
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub kn: Option<Real>,
     /// `ηn` (with `kn`).
     #[serde(default)]
+    #[schemars(range(min = 0))]
     pub eta_n: Option<Real>,
     /// `tc` (with `e`).
     #[serde(default)]
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub tc: Option<Real>,
     /// `e` (with `tc`).
     #[serde(default)]
+    #[schemars(range(max = 1), extend("exclusiveMinimum" = 0))]
     pub e: Option<Real>,
     /// The μp values this material serves when there is no material axis.
     #[serde(default)]
@@ -150,8 +157,10 @@ pub struct Axes {
     /// Seeds.
     pub seeds: Vec<u64>,
     /// φ̃0 values.
+    #[schemars(extend("items" = {"type": "number", "format": "double", "exclusiveMinimum": 0, "maximum": 1}))]
     pub phi0: Vec<Real>,
     /// μp values.
+    #[schemars(extend("items" = {"type": "number", "format": "double", "minimum": 0}))]
     pub mu_p: Vec<Real>,
     /// Dispersities.
     #[serde(default = "default_dispersities")]

@@ -66,6 +66,7 @@ pub struct MeasureSpec {
     /// Sampling interval (d/u0); the `Tg(t)` series of the centre mesh is
     /// sampled at the same times, from the impact on.
     #[serde(default = "default_sample_interval")]
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub interval: Real,
 }
 
@@ -110,21 +111,25 @@ pub enum SceneSpec {
 #[serde(deny_unknown_fields)]
 pub struct JetSpec {
     /// `φ̃0 = φ0/φ_ini`, the fraction of lattice sites kept, in (0, 1].
+    #[schemars(range(max = 1), extend("exclusiveMinimum" = 0))]
     pub phi0: Real,
     /// Bi- or mono-disperse grains.
     #[serde(default = "default_dispersity")]
     pub dispersity: Dispersity,
     /// Number of jet grains `N` kept.
     #[serde(default = "default_grains")]
+    #[schemars(range(min = 1, max = crate::scene::MAX_GRAINS))]
     pub grains: usize,
     /// Jet half-width `R_jet` (d).
     #[serde(default = "default_r_jet")]
+    #[schemars(range(min = 1))]
     pub r_jet: Real,
     /// Target half-width `R_tar` (d); default `2.2 R_jet`.
     #[serde(default)]
     pub r_tar: Option<Real>,
     /// Lattice spacing (d).
     #[serde(default = "default_spacing")]
+    #[schemars(range(min = 1))]
     pub spacing: Real,
     /// Exit box; default `x < −20`, `|y| > 80`, `x >` back row `+ 5`.
     #[serde(default)]
@@ -219,24 +224,31 @@ pub struct GrainListSpec {
 pub struct MaterialSpec {
     /// Normal stiffness `kn` (m u0²/d²) (with `eta_n`).
     #[serde(default)]
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub kn: Option<Real>,
     /// Normal dashpot `ηn` (m u0/d) (with `kn`).
     #[serde(default)]
+    #[schemars(range(min = 0))]
     pub eta_n: Option<Real>,
     /// Binary-collision time `tc` (d/u0) of two unit-mass grains (with `e`).
     #[serde(default)]
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub tc: Option<Real>,
     /// Normal restitution `e` (with `tc`).
     #[serde(default)]
+    #[schemars(range(max = 1), extend("exclusiveMinimum" = 0))]
     pub e: Option<Real>,
     /// Grain friction `μp`; 0 is frictionless.
     #[serde(default)]
+    #[schemars(range(min = 0))]
     pub mu_p: Real,
     /// `kt/kn`.
     #[serde(default = "default_kt_ratio")]
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub kt_over_kn: Real,
     /// `ηt/ηn`.
     #[serde(default = "default_eta_t_ratio")]
+    #[schemars(range(min = 0))]
     pub eta_t_over_eta_n: Real,
 }
 
@@ -253,15 +265,18 @@ pub(crate) fn default_eta_t_ratio() -> Real {
 pub struct WallSpec {
     /// Tether and bond stiffness `kw` (m u0²/d²).
     #[serde(default = "default_kw")]
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub kw: Real,
     /// Tether and bond dashpot as a multiple of `ηn`.
     #[serde(default = "default_eta_w")]
+    #[schemars(range(min = 0))]
     pub eta_w_over_eta_n: Real,
     /// The bonds' dashpot alone, as a multiple of `ηn`, where it should
     /// differ from `eta_w_over_eta_n` (not the model's: for comparisons,
     /// e.g. with a LAMMPS export, whose bonds have none). Left out of the
     /// serialised job when unset, so job ids do not change.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(range(min = 0))]
     pub eta_bond_over_eta_n: Option<Real>,
 }
 
@@ -300,9 +315,11 @@ pub struct IntegratorSpec {
     /// `Δt/tc`; at most [`MAX_DT_OVER_TC`] unless
     /// `allow_dt_over_tc_above_bound` is set.
     #[serde(default = "default_dt_ratio")]
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub dt_over_tc: Real,
     /// Neighbour-list skin (d). Below the lattice gap (0.1 d) the free jet has no listed pairs.
     #[serde(default = "default_skin")]
+    #[schemars(range(min = 0))]
     pub skin: Real,
     /// Accept `dt_over_tc` above [`MAX_DT_OVER_TC`] (for stability studies):
     /// the numerical-health checks then stop a run that goes wrong. Left out
@@ -373,15 +390,18 @@ pub enum PrecisionSpec {
 pub struct OutputSpec {
     /// Time between frames (d/u0); frames at `t = 0, Δ, 2Δ, …` and at the start.
     #[serde(default = "default_frame_interval")]
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub frame_interval: Real,
     /// Precision of positions and velocities.
     #[serde(default = "default_precision")]
     pub precision: PrecisionSpec,
     /// Deflate level 1–4.
     #[serde(default = "default_deflate")]
+    #[schemars(range(min = 1, max = 4))]
     pub deflate: u8,
     /// Simulated time between checkpoints (d/u0); signals add one at once.
     #[serde(default = "default_checkpoint_interval")]
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub checkpoint_interval: Real,
 }
 
@@ -416,13 +436,16 @@ impl Default for OutputSpec {
 pub struct HealthSpec {
     /// Largest overlap allowed, as a fraction of the smaller diameter of the pair.
     #[serde(default = "default_max_overlap")]
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub max_overlap: Real,
     /// Largest relative growth of the total mechanical energy (plus what exits
     /// carried away) over its initial value, in a dissipative scene.
     #[serde(default = "default_energy_growth")]
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub energy_growth: Real,
     /// Time between energy checks (d/u0).
     #[serde(default = "default_check_interval")]
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub check_interval: Real,
 }
 
