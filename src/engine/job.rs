@@ -61,9 +61,15 @@ pub fn run_job(job_path: &Path, out: &Path, opts: RunOptions) -> Result<Outcome>
         let b = ProgressBar::new(steps);
         b.set_style(
             ProgressStyle::with_template(
-                "{spinner} [{elapsed_precise}] {wide_bar} {msg} {per_sec} ETA {eta}",
+                "{spinner} [{elapsed_precise}] {wide_bar} {msg} {rate} ETA {eta}",
             )
             .expect("valid template")
+            .with_key(
+                "rate",
+                |s: &indicatif::ProgressState, w: &mut dyn std::fmt::Write| {
+                    let _ = write!(w, "{} steps/s", grouped(s.per_sec()));
+                },
+            )
             .progress_chars("=> "),
         );
         b
@@ -174,5 +180,35 @@ fn label(labels: &[i64], id: u32) -> String {
         "plane".into()
     } else {
         labels[id as usize].to_string()
+    }
+}
+
+/// A rate as a whole number with its thousands apart: `35 083`.
+fn grouped(x: f64) -> String {
+    if !x.is_finite() || x < 0.0 {
+        return "-".into();
+    }
+    let digits = format!("{:.0}", x);
+    let mut out = String::with_capacity(digits.len() + digits.len() / 3);
+    for (k, c) in digits.chars().enumerate() {
+        if k > 0 && (digits.len() - k) % 3 == 0 {
+            out.push(' ');
+        }
+        out.push(c);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::grouped;
+
+    #[test]
+    fn rates_are_whole_numbers_with_their_thousands_apart() {
+        assert_eq!(grouped(35_083.3752), "35 083");
+        assert_eq!(grouped(999.6), "1 000");
+        assert_eq!(grouped(7.0), "7");
+        assert_eq!(grouped(1_234_567.0), "1 234 567");
+        assert_eq!(grouped(f64::NAN), "-");
     }
 }
