@@ -1,5 +1,6 @@
 //! Records the engine version (git describe), the rustc version and the
-//! Cargo.lock digest, which every output file carries in `/parameters`.
+//! Cargo.lock digest (SHA-256, as `sha256sum Cargo.lock` prints it), which
+//! every output file carries in `/parameters`.
 
 use std::process::Command;
 
@@ -10,11 +11,13 @@ fn run(cmd: &str, args: &[&str]) -> Option<String> {
         .then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
 }
 
-/// FNV-1a, 64 bit: enough to tell two lock files apart, with no dependency.
-fn fnv1a(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
-        (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
-    })
+/// SHA-256 of `bytes` in hex, what `sha256sum` prints.
+fn sha256_hex(bytes: &[u8]) -> String {
+    use sha2::Digest;
+    sha2::Sha256::digest(bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
 }
 
 fn main() {
@@ -22,7 +25,7 @@ fn main() {
         .unwrap_or_else(|| format!("v{}", std::env::var("CARGO_PKG_VERSION").unwrap()));
     let rustc = std::env::var("RUSTC").unwrap_or_else(|_| "rustc".into());
     let rustc_version = run(&rustc, &["-V"]).unwrap_or_else(|| "unknown".into());
-    let lock = std::fs::read("Cargo.lock").map(|b| format!("fnv1a64:{:016x}", fnv1a(&b)));
+    let lock = std::fs::read("Cargo.lock").map(|b| format!("sha256:{}", sha256_hex(&b)));
     println!("cargo:rustc-env=GRANJET_GIT_DESCRIBE={describe}");
     println!("cargo:rustc-env=GRANJET_RUSTC_VERSION={rustc_version}");
     println!(

@@ -44,6 +44,6 @@ pub mod build_info {
     pub const ENGINE_VERSION: &str = env!("GRANJET_GIT_DESCRIBE");
     /// `rustc -V` of the compiler.
     pub const RUSTC_VERSION: &str = env!("GRANJET_RUSTC_VERSION");
-    /// Digest of Cargo.lock.
+    /// `sha256:` and the SHA-256 of Cargo.lock, as `sha256sum Cargo.lock` prints it.
     pub const CARGO_LOCK_HASH: &str = env!("GRANJET_CARGO_LOCK_HASH");
 }

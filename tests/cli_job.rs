@@ -4,6 +4,7 @@
 mod common;
 
 use granjet::engine::pool::PARALLEL_MIN_ACTIVE_VAR;
+use sha2::{Digest, Sha256};
 use std::path::Path;
 use std::process::Command;
 
@@ -176,6 +177,23 @@ fn job_writes_h5md_frames() {
     );
     assert!(attr_str(&params.attr("job").unwrap()).contains("\"phi0\":0.7"));
     assert!(!attr_str(&params.attr("engine_version").unwrap()).is_empty());
+    // Provenance: the job id is DONE's, and the lock hash is what `sha256sum Cargo.lock`
+    // prints (computed here independently of the build script).
+    let done: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("DONE")).unwrap()).unwrap();
+    assert_eq!(
+        attr_str(&params.attr("job_id").unwrap()),
+        done["job_id"].as_str().unwrap()
+    );
+    let lock = std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("Cargo.lock")).unwrap();
+    let hex: String = Sha256::digest(&lock)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect();
+    assert_eq!(
+        attr_str(&params.attr("cargo_lock_hash").unwrap()),
+        format!("sha256:{hex}")
+    );
 }
 
 #[test]

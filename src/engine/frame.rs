@@ -128,6 +128,7 @@ pub(crate) fn file_meta(spec: &JobSpec, scene: &Scene) -> FileMeta {
     let (tc, e) = m.tc_e();
     let mut p = serde_json::json!({
         "job": spec,
+        "job_id": crate::campaign::id::job_id(spec),
         "seed": spec.seed,
         "physics_version": crate::PHYSICS_VERSION,
         "engine_version": crate::build_info::ENGINE_VERSION,
