@@ -14,10 +14,10 @@ fn main() -> std::process::ExitCode {
     }
     let args = cli::Cli::parse();
     match cli::dispatch(args) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
+        Ok(exit) => exit.into(),
         Err(e) => {
             eprintln!("error: {e}");
-            std::process::ExitCode::FAILURE
+            cli::Exit::of(&e).into()
         }
     }
 }

@@ -41,17 +41,53 @@ enum Command {
     SlurmTask(submit::TaskArgs),
 }
 
+/// The exit statuses of `granjet` (README, "Exit statuses"); clap's own
+/// usage errors exit with 2.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Exit {
+    /// 0: the command did its work; for `granjet run`, every job of the
+    /// campaign is done.
+    Done = 0,
+    /// 1: an error stopped the command (a refused input, a failed write, …).
+    Error = 1,
+    /// 3: some jobs failed (the others ran on; the reasons are printed and
+    /// in each job's `FAILED`).
+    JobsFailed = 3,
+    /// 4: no job failed, but some are still running elsewhere (held by a
+    /// live process): the campaign is not done yet.
+    RunningElsewhere = 4,
+    /// 5: stopped by a signal after checkpointing: the same command resumes.
+    Interrupted = 5,
+}
+
+impl Exit {
+    /// The status an error ends the command with.
+    pub fn of(e: &granjet::error::Error) -> Exit {
+        match e {
+            granjet::error::Error::Interrupted(_) => Exit::Interrupted,
+            _ => Exit::Error,
+        }
+    }
+}
+
+impl From<Exit> for std::process::ExitCode {
+    fn from(e: Exit) -> Self {
+        std::process::ExitCode::from(e as u8)
+    }
+}
+
 /// Run the chosen subcommand.
-pub fn dispatch(cli: Cli) -> granjet::error::Result<()> {
+pub fn dispatch(cli: Cli) -> granjet::error::Result<Exit> {
+    let done = |r: granjet::error::Result<()>| r.map(|()| Exit::Done);
     match cli.command {
-        Command::Job(a) => job::run(a),
-        Command::Plan(a) => plan::run(a),
+        Command::Job(a) => done(job::run(a)),
+        Command::Plan(a) => done(plan::run(a)),
         Command::Run(a) => run::run(a),
-        Command::Status(a) => status::run(a),
-        Command::Reduce(a) => reduce::run(a),
-        Command::Figures(a) => figures::run(a),
-        Command::Submit(a) => submit::run(a),
-        Command::Export(a) => export::run(a),
+        Command::Status(a) => done(status::run(a)),
+        Command::Reduce(a) => done(reduce::run(a)),
+        Command::Figures(a) => done(figures::run(a)),
+        Command::Submit(a) => done(submit::run(a)),
+        Command::Export(a) => done(export::run(a)),
         Command::SlurmTask(a) => submit::task(a),
     }
 }

@@ -1,6 +1,7 @@
 //! `granjet submit CAMPAIGN --slurm`: hand the jobs not yet done to Slurm as
 //! a job array; `granjet slurm-task`: what each array task runs.
 
+use super::Exit;
 use clap::Args;
 use granjet::campaign::Campaign;
 use granjet::engine::slurm::{self, Resources, ScriptInput};
@@ -193,7 +194,13 @@ pub struct TaskArgs {
 }
 
 /// Run one array task's jobs; after Slurm's time-limit warning, requeue it.
-pub fn task(a: TaskArgs) -> Result<()> {
+///
+/// Its exit status is what Slurm records of the task: [`Exit::Done`] also
+/// when some of its jobs are running elsewhere (another task or a local
+/// run holds them and finishes them: the task did not fail), and after it
+/// requeued itself; [`Exit::JobsFailed`] when a job failed;
+/// [`Exit::Interrupted`] when TERM stopped it.
+pub fn task(a: TaskArgs) -> Result<Exit> {
     // First: Slurm may send the time-limit warning up to a minute early, so
     // it can come at the task's start. Caught, it stops the jobs before they
     // begin and the task requeues itself; uncaught, it would end the task.
@@ -252,11 +259,21 @@ pub fn task(a: TaskArgs) -> Result<()> {
             eprintln!(
                 "time limit near: the jobs are checkpointed; requeued task {t} to go on from them"
             );
-            return Ok(());
+            return Ok(Exit::Done);
         }
         return Err(Error::Interrupted(
             "checkpointed on TERM; a preempted task is requeued by Slurm, otherwise run `granjet submit --slurm` again".into(),
         ));
     }
-    super::run::failures(&a.campaign, &s)
+    if let Err(e) = super::run::failures(&a.campaign, &s) {
+        eprintln!("error: {e}");
+        return Ok(Exit::JobsFailed);
+    }
+    if !s.busy.is_empty() {
+        eprintln!(
+            "{} jobs are running elsewhere: their holders finish them (not a failure of this task)",
+            s.busy.len()
+        );
+    }
+    Ok(Exit::Done)
 }

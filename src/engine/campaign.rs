@@ -3,7 +3,7 @@
 
 use crate::campaign::file::CampaignJob;
 use crate::campaign::Campaign;
-use crate::engine::lock::Lock;
+use crate::engine::lock::{Holder, Lock, LOCK_FILE};
 use crate::engine::run::{run_in_dir, Outcome, RunContext};
 use crate::error::{Error, Result};
 use crate::scene::build::Scene;
@@ -26,8 +26,9 @@ pub struct RunSummary {
     pub done: usize,
     /// Stopped by a signal, resumable.
     pub interrupted: usize,
-    /// Held by another live process.
-    pub busy: usize,
+    /// Held by another live process: the job id and the holder
+    /// (`host:pid`, with its Slurm job).
+    pub busy: Vec<(String, String)>,
     /// Failed, with the reason.
     pub failed: Vec<(String, String)>,
 }
@@ -150,7 +151,11 @@ pub fn run_campaign(
         match r {
             Ok(Some(Outcome::Done(_))) => s.done += 1,
             Ok(Some(Outcome::Interrupted { .. })) => s.interrupted += 1,
-            Ok(None) => s.busy += 1,
+            Ok(None) => {
+                let holder = crate::engine::lock::holder(&root.join(&id).join(LOCK_FILE))
+                    .map_or_else(|| "a process that has ended since".into(), |h| h.describe());
+                s.busy.push((id, holder));
+            }
             Err(e) => s.failed.push((id, e.to_string())),
         }
     }
@@ -172,6 +177,10 @@ fn job_in_dir(
     let Some(_lock) = Lock::acquire(dir)? else {
         return Ok(None);
     };
+    if !dir.join("DONE").exists() {
+        // Every start of the job is recorded, so that a job run twice shows.
+        crate::engine::jobdir::log(dir, &format!("started by {}", Holder::me().describe()));
+    }
     let spec_path = dir.join("job.toml");
     if !spec_path.exists() {
         let text =

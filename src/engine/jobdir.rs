@@ -259,6 +259,7 @@ impl<'a> JobDir<'a> {
     /// then write `DONE` with the size and SHA-256 of each, and remove the segments.
     pub(crate) fn finish(&self, st: &JobState, scene: &Scene, spec: &JobSpec) -> Result<()> {
         join_products(self.dir, st, scene, spec, &self.layouts, true)?;
+        crate::store::kill_point::reached("done");
         let facts = RunFacts {
             steps: st.system.step,
             frames: st.next_frame,
@@ -523,6 +524,7 @@ fn join_products(
     fsync_file(&tmp)?;
     let frames = dir.join("frames.h5");
     std::fs::rename(&tmp, &frames).map_err(Error::io_during("rename a file to", &frames))?;
+    crate::store::kill_point::reached("join");
     let tel: Vec<PathBuf> = segments(dir, "telemetry")
         .into_iter()
         .map(|s| s.1)

@@ -781,8 +781,12 @@ pub fn reduce(c: &Campaign, results: &Path) -> Result<ReduceReport> {
         .expect("a loaded cell");
     let (sg, sc, sm) = snapshot(snap_cell, &snap_jobs[0])?;
     let (bursts_counts, bursts_peaks, bursts_md) = bursts_csv(&jobs_of, &tc)?;
+    // Written into a directory of its own and put in place whole, so that
+    // `reduce/` holds the outputs of one run, never a mix of two.
     let dir = results.join(&c.name).join("reduce");
-    std::fs::create_dir_all(&dir).map_err(Error::io(&dir))?;
+    let top = results.join(&c.name);
+    std::fs::create_dir_all(&top).map_err(Error::io(&top))?;
+    let staging = crate::store::atomic::staging_dir(&dir)?;
     let files = [
         ("meshes.csv", meshes_csv(&cells)),
         ("steady.csv", steady_csv(&cells)),
@@ -802,10 +806,18 @@ pub fn reduce(c: &Campaign, results: &Path) -> Result<ReduceReport> {
             report::markdown(c, &cells, &fits, &report.missing, &report.damaged) + &bursts_md,
         ),
     ];
-    for (name, text) in files {
-        let p = dir.join(name);
-        write_file(&p, &text)?;
-        report.files.push(p);
+    let half = files.len() / 2;
+    report.files = files.iter().map(|(name, _)| dir.join(name)).collect();
+    let written = files.iter().enumerate().try_for_each(|(i, (name, text))| {
+        if i == half {
+            crate::store::kill_point::reached("reduce");
+        }
+        write_file(&staging.join(name), text)
+    });
+    let placed = written.and_then(|()| Ok(crate::store::atomic::replace_dir(&staging, &dir)?));
+    if placed.is_err() {
+        let _ = std::fs::remove_dir_all(&staging);
     }
+    placed?;
     Ok(report)
 }

@@ -316,6 +316,7 @@ impl CheckpointDir {
             let _ = fs::remove_file(&temp_path);
             return Err(e);
         }
+        crate::store::kill_point::reached("checkpoint");
         if let Err(source) = fs::rename(&temp_path, &final_path) {
             let _ = fs::remove_file(&temp_path);
             return Err(io_err(&final_path, source));
