@@ -214,9 +214,16 @@ fn sigkill_of_the_process_group_at_random_moments_then_resume() {
     let results = format!("killed-{lives}");
     if d.join(&results).exists() {
         finish(d, &results);
-        assert_same_products(&reference, &d.join(&results), &format!("seed {seed}, last life"));
+        assert_same_products(
+            &reference,
+            &d.join(&results),
+            &format!("seed {seed}, last life"),
+        );
     }
-    eprintln!("{landed} kills landed in {runs} runs over {} lives", lives + 1);
+    eprintln!(
+        "{landed} kills landed in {runs} runs over {} lives",
+        lives + 1
+    );
 }
 
 #[test]
@@ -234,7 +241,11 @@ fn sigkill_at_named_points_then_resume() {
             // A checkpoint's temp file is all the kill left of it.
             let temps = job_dirs(&d.join("named"))
                 .iter()
-                .flat_map(|j| std::fs::read_dir(j.join("checkpoints")).into_iter().flatten())
+                .flat_map(|j| {
+                    std::fs::read_dir(j.join("checkpoints"))
+                        .into_iter()
+                        .flatten()
+                })
                 .filter(|e| {
                     e.as_ref()
                         .unwrap()
@@ -300,7 +311,8 @@ fn a_killed_reduce_leaves_the_old_outputs_or_the_new_never_a_mix() {
     let new = outputs(&out);
     assert_eq!(new.len(), 14);
     assert!(new != old, "the job left out makes a difference");
-    let meshes = |v: &[(String, Vec<u8>)]| v.iter().find(|f| f.0 == "meshes.csv").unwrap().1.clone();
+    let meshes =
+        |v: &[(String, Vec<u8>)]| v.iter().find(|f| f.0 == "meshes.csv").unwrap().1.clone();
     assert!(meshes(&new) != meshes(&old));
     let left: Vec<String> = std::fs::read_dir(reference.join("tiny"))
         .unwrap()

@@ -182,7 +182,10 @@ fn a_job_held_by_a_live_process_elsewhere_exits_4_and_names_it() {
         )),
         "{err}"
     );
-    assert!(err.contains("not done: 1 jobs are running elsewhere"), "{err}");
+    assert!(
+        err.contains("not done: 1 jobs are running elsewhere"),
+        "{err}"
+    );
     // A Slurm task whose job runs elsewhere has not failed: 0.
     let sub = d.join("submission");
     std::fs::create_dir_all(&sub).unwrap();
@@ -202,7 +205,11 @@ fn a_job_held_by_a_live_process_elsewhere_exits_4_and_names_it() {
     .output()
     .unwrap();
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
-    assert!(stderr(&o).contains("1 jobs are running elsewhere"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("1 jobs are running elsewhere"),
+        "{}",
+        stderr(&o)
+    );
     // The holder ends: its lock is stale, and the next run finishes the campaign.
     holder.kill().unwrap();
     holder.wait().unwrap();

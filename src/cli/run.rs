@@ -1,9 +1,9 @@
 //! `granjet run CAMPAIGN`: run every job not yet done, resuming partial ones.
 
+use super::Exit;
 use clap::Args;
 use granjet::campaign::Campaign;
 use granjet::engine::campaign::RunSummary;
-use super::Exit;
 use granjet::error::Error;
 use std::path::PathBuf;
 

@@ -89,9 +89,7 @@ impl Holder {
             Holder {
                 host: host(),
                 pid,
-                slurm_job: std::env::var("SLURM_JOB_ID")
-                    .ok()
-                    .filter(|s| !s.is_empty()),
+                slurm_job: std::env::var("SLURM_JOB_ID").ok().filter(|s| !s.is_empty()),
                 boot_id: boot_id(),
                 start_time: ProcStat::of(pid).map(|s| s.start_time),
             }

@@ -34,7 +34,9 @@ fn exclusive_and_stale_takeover() {
             ..me()
         },
     );
-    let b = Lock::acquire(d.path()).unwrap().expect("stale lock taken over");
+    let b = Lock::acquire(d.path())
+        .unwrap()
+        .expect("stale lock taken over");
     // Nothing but the lock is left in the directory.
     let names: Vec<_> = std::fs::read_dir(d.path())
         .unwrap()
