@@ -263,7 +263,7 @@ rm -r "$J" && mv after-resume "$J"
     );
     w.script(true, "full", &id, &script);
     let err = w.read("run1.err");
-    assert_eq!(w.read("run1.code").trim(), "1", "{err}");
+    assert_eq!(w.read("run1.code").trim(), "3", "{err}");
     assert_others_done(&err, &id);
     let step = w.read("before/step").trim().to_string();
     let failed = w.read("after-fault/FAILED");
@@ -342,7 +342,7 @@ rm -r "$J" && mv after-resume "$J"
     );
     w.script(true, "readonly", &id, &script);
     let err = w.read("run1.err");
-    assert_eq!(w.read("run1.code").trim(), "1", "{err}");
+    assert_eq!(w.read("run1.code").trim(), "3", "{err}");
     assert_others_done(&err, &id);
     let step = w.read("before/step").trim().to_string();
     for want in [
