@@ -205,7 +205,7 @@ mod tests {
 
     #[test]
     fn rates_are_whole_numbers_with_their_thousands_apart() {
-        assert_eq!(grouped(35_083.3752), "35 083");
+        assert_eq!(grouped(35_083.375_2), "35 083");
         assert_eq!(grouped(999.6), "1 000");
         assert_eq!(grouped(7.0), "7");
         assert_eq!(grouped(1_234_567.0), "1 234 567");
