@@ -138,6 +138,17 @@ impl Error {
     }
 }
 
+impl From<crate::store::archive::ArchiveError> for Error {
+    fn from(e: crate::store::archive::ArchiveError) -> Self {
+        use crate::store::archive::ArchiveError as A;
+        match e {
+            A::Io(f) => f.into(),
+            A::Frames(f) => Error::Frames(f),
+            A::Invalid { path, why } => Error::input(path, None, why),
+        }
+    }
+}
+
 impl From<IoFailure> for Error {
     fn from(e: IoFailure) -> Self {
         match StorageFailure::of_io(&e.op, &e.path, &e.source) {

@@ -1,5 +1,6 @@
 //! Command-line interface: one file per subcommand.
 
+mod clean;
 mod export;
 mod figures;
 mod job;
@@ -35,6 +36,8 @@ enum Command {
     Figures(figures::FiguresArgs),
     /// Hand the jobs neither done nor queued to Slurm as a job array.
     Submit(submit::SubmitArgs),
+    /// Remove the frames, telemetry, segments and checkpoints of archived jobs.
+    Clean(clean::CleanArgs),
     /// Export a job's scene to another engine (LAMMPS), for comparisons.
     Export(export::ExportArgs),
     /// Run one array task's jobs (the script of `granjet submit --slurm` calls it).
@@ -51,6 +54,7 @@ pub fn dispatch(cli: Cli) -> granjet::error::Result<()> {
         Command::Reduce(a) => reduce::run(a),
         Command::Figures(a) => figures::run(a),
         Command::Submit(a) => submit::run(a),
+        Command::Clean(a) => clean::run(a),
         Command::Export(a) => export::run(a),
         Command::SlurmTask(a) => submit::task(a),
     }

@@ -3,10 +3,12 @@
 
 use crate::campaign::file::CampaignJob;
 use crate::campaign::Campaign;
+use crate::engine::archived;
 use crate::engine::lock::Lock;
 use crate::engine::run::{run_in_dir, Outcome, RunContext};
 use crate::error::{Error, Result};
 use crate::scene::build::Scene;
+use crate::store::archive::Lookup;
 use crate::store::atomic::write_atomic;
 use crate::store::fault::StorageFailure;
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -203,7 +205,22 @@ fn run_one(
     stop: &std::sync::atomic::AtomicBool,
     progress: &(dyn Fn(&str, u64, u64) + Sync),
 ) -> Result<Option<Outcome>> {
-    let r = job_in_dir(c, j, dir, opts, stop, progress);
+    // A valid archive entry is a finished job, with or without its directory.
+    let archive = crate::store::archive::Archive::of_results(results);
+    match archive.lookup(&j.id) {
+        Lookup::Valid(_) => return Ok(Some(Outcome::Done(None))),
+        Lookup::Damaged { path, why } => eprintln!(
+            "{}",
+            archived::damaged_warning(&path, &why, &format!("job {} is archived again from its finished directory, or run again", j.id))
+        ),
+        Lookup::Absent => {}
+    }
+    let r = job_in_dir(c, j, dir, opts, stop, progress).and_then(|o| {
+        if let Some(Outcome::Done(_)) = o {
+            archived::archive_job(&archive, j, dir)?;
+        }
+        Ok(o)
+    });
     // The job directory itself, its lock or job.toml may fail too.
     let mut r = r.map_err(|e| match e {
         Error::Io { path, source } => match StorageFailure::of_io("write", &path, &source) {

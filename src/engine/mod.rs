@@ -1,5 +1,6 @@
 //! Running jobs: the step loop with health checks, frames and progress.
 
+pub mod archived;
 pub mod campaign;
 pub mod cost;
 pub mod frame;

@@ -13,10 +13,10 @@ use std::path::Path;
 #[derive(Clone, Debug, PartialEq, Serialize)]
 #[serde(tag = "state", rename_all = "lowercase")]
 pub enum JobState {
-    /// Finished: `DONE` is present and the products match it.
+    /// Finished: a valid archive entry, or `DONE` is present and the products match it.
     Done,
-    /// `DONE` is present but a product is missing or damaged; `granjet run`
-    /// runs the job again.
+    /// `DONE` is present but a product is missing or damaged, or the job's
+    /// archive entry is damaged; `granjet run` runs the job again.
     Damaged {
         /// What is wrong.
         problem: String,
@@ -65,17 +65,25 @@ pub struct JobStatus {
 pub fn status(c: &Campaign, results: &Path, verify: bool) -> (Vec<JobStatus>, Option<String>) {
     let root = crate::engine::campaign::jobs_dir(results, c);
     let mut queue = crate::engine::slurm::queue_view(results, c);
+    let archive = crate::store::archive::Archive::of_results(results);
     let rows = c
         .jobs
         .iter()
         .map(|j| {
             let dir = root.join(&j.id);
             let lock = crate::engine::lock::holder(&dir.join("lock")).filter(|h| h.alive());
+            use crate::store::archive::Lookup;
             use crate::store::done::{finished, Finished};
-            let state = if let Some(done) = match finished(&dir, &j.id, verify) {
-                Finished::No => None,
-                Finished::Intact => Some(JobState::Done),
-                f => f.problem().map(|problem| JobState::Damaged { problem }),
+            // A valid archive entry is a finished job, with or without its
+            // directory; a damaged one, without an intact directory, is named.
+            let entry = archive.lookup(&j.id);
+            let state = if let Some(done) = match (entry, finished(&dir, &j.id, verify)) {
+                (Lookup::Valid(_), _) | (_, Finished::Intact) => Some(JobState::Done),
+                (Lookup::Damaged { path, why }, _) if lock.is_none() => Some(JobState::Damaged {
+                    problem: format!("archive entry {} is damaged: {why}", path.display()),
+                }),
+                (_, Finished::No) => None,
+                (_, f) => f.problem().map(|problem| JobState::Damaged { problem }),
             } {
                 done
             } else if let Some(h) = lock {

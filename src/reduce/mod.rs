@@ -14,8 +14,12 @@
 //! | `snapshot_grains.csv`, `snapshot_contacts.csv`, `snapshot.json` | one stored frame and its contact forces |
 //! | `REPORT.md` | the fitted laws written out, with a short reading |
 //!
-//! Everything is computed from the jobs' `frames.h5` (`/observables`), in a
-//! fixed order, so the same jobs give the same bytes.
+//! Everything is computed from the jobs' archive entries
+//! ([`crate::store::archive`]: the `/observables` tables and the last frame
+//! of each job's `frames.h5`), in a fixed order, so the same jobs give the
+//! same bytes whether their directories are present, absent or partly so. A
+//! finished job without a valid entry is read from its directory, and its
+//! entry written, first.
 
 pub mod bursts;
 pub mod fit;
@@ -26,11 +30,12 @@ mod report;
 use crate::campaign::file::CampaignJob;
 use crate::campaign::Campaign;
 use crate::dem::jet::Dispersity;
+use crate::engine::archived::{damaged_warning, entry_of};
 use crate::engine::campaign::jobs_dir;
 use crate::error::{Error, Result};
 use crate::math::Real;
+use crate::store::archive::{Archive, Entry, Lookup, Snapshot};
 use crate::store::done::{finished, Finished};
-use crate::store::frames::read::{read_last_particles, read_table};
 use crate::store::frames::Table;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -127,7 +132,10 @@ struct JobData {
     halves: [Table; 2],
     tg: Table,
     exits: Table,
+    /// Where the data came from (the archive entry), for messages.
     frames: PathBuf,
+    /// The last stored frame and its contact forces.
+    snapshot: Snapshot,
     /// `measure.interval` of the job (d/u0).
     interval: Real,
 }
@@ -225,18 +233,72 @@ fn col(t: &Table, path: &Path, name: &str) -> Result<usize> {
     })
 }
 
-fn load_job(dir: &Path, seed: u64, interval: Real) -> Result<JobData> {
-    let frames = dir.join("frames.h5");
-    let rd = |name: &str| read_table(&frames, name).map_err(Error::Frames);
+fn load_job(entry: Entry, path: PathBuf, seed: u64, interval: Real) -> Result<JobData> {
+    let rd = |name: &str| {
+        entry.table(name).ok_or_else(|| {
+            Error::input(
+                &path,
+                None,
+                format!("the archive entry has no table `{name}`; run the job again"),
+            )
+        })
+    };
     Ok(JobData {
         seed,
         meshes: rd("meshes")?,
         halves: [rd("meshes_first_half")?, rd("meshes_second_half")?],
         tg: rd("tg_center")?,
         exits: rd("exits")?,
-        frames,
+        snapshot: entry.snapshot,
+        frames: path,
         interval,
     })
+}
+
+/// The archive entry of job `j` (directory `dir`): the valid entry, else
+/// the one read from its finished, intact directory (and written). `None`
+/// when there is neither, with the job added to `report`'s missing or
+/// damaged jobs.
+fn job_entry(
+    archive: &Archive,
+    j: &CampaignJob,
+    dir: &Path,
+    report: &mut ReduceReport,
+) -> Result<Option<Entry>> {
+    let mut bad_entry = None;
+    match archive.lookup(&j.id) {
+        Lookup::Valid(e) => return Ok(Some(*e)),
+        Lookup::Damaged { path, why } => {
+            eprintln!(
+                "{}",
+                damaged_warning(&path, &why, "the job is read from its directory")
+            );
+            bad_entry = Some(format!("archive entry {} is damaged: {why}", path.display()));
+        }
+        Lookup::Absent => {}
+    }
+    // Every product against its SHA-256: a damaged job must not
+    // enter the ensemble looking finished.
+    match finished(dir, &j.id, true) {
+        Finished::Intact => {
+            let e = entry_of(j, dir)?;
+            archive.write(&e)?;
+            Ok(Some(e))
+        }
+        Finished::No => {
+            match bad_entry {
+                Some(why) => report.damaged.push((j.id.clone(), why)),
+                None => report.missing.push(j.id.clone()),
+            }
+            Ok(None)
+        }
+        f => {
+            report
+                .damaged
+                .extend(f.problem().map(|why| (j.id.clone(), why)));
+            Ok(None)
+        }
+    }
 }
 
 /// One mesh of one job: where it is, its grain samples and its quantities.
@@ -648,9 +710,21 @@ fn bursts_csv(
 
 /// The snapshot of one job: its last stored frame and final contact forces.
 fn snapshot(cell: &Cell, job: &JobData) -> Result<(String, String, String)> {
-    let fr = |e: crate::store::frames::H5mdError| Error::Frames(e);
-    let (t, jet) = read_last_particles(&job.frames, "jet").map_err(fr)?;
-    let (_, wall) = read_last_particles(&job.frames, "wall").map_err(fr)?;
+    let s = &job.snapshot;
+    let group = |name: &str| {
+        s.groups
+            .iter()
+            .find(|g| g.name == name)
+            .map(|g| g.particles())
+            .ok_or_else(|| {
+                Error::input(
+                    &job.frames,
+                    None,
+                    format!("the archive entry has no snapshot group `{name}`; run the job again"),
+                )
+            })
+    };
+    let (t, jet, wall) = (s.t, group("jet")?, group("wall")?);
     let mut grains = String::from("x,y,r,species,kind\n");
     let mut at = BTreeMap::new();
     for (kind, list) in [("jet", &jet), ("wall", &wall)] {
@@ -666,7 +740,7 @@ fn snapshot(cell: &Cell, job: &JobData) -> Result<(String, String, String)> {
             );
         }
     }
-    let contacts = read_table(&job.frames, "contacts_final").map_err(fr)?;
+    let contacts = s.contacts.table();
     let mut cs = String::from("x0,y0,x1,y1,force\n");
     for r in &contacts.rows {
         if let (Some(a), Some(b)) = (at.get(&(r[0] as i64)), at.get(&(r[1] as i64))) {
@@ -695,6 +769,7 @@ fn snapshot(cell: &Cell, job: &JobData) -> Result<(String, String, String)> {
 /// Reduce campaign `c` whose jobs are under `results`.
 pub fn reduce(c: &Campaign, results: &Path) -> Result<ReduceReport> {
     let root = jobs_dir(results, c);
+    let archive = Archive::of_results(results);
     let mut report = ReduceReport::default();
     let mut by_cell: Vec<(Cell, Vec<(u64, &CampaignJob)>)> = Vec::new();
     for j in &c.jobs {
@@ -711,24 +786,11 @@ pub fn reduce(c: &Campaign, results: &Path) -> Result<ReduceReport> {
         let mut data = Vec::new();
         let (tc, e) = jobs[0].1.spec.material().tc_e();
         for (seed, j) in jobs {
-            let dir = root.join(&j.id);
-            // Every product against its SHA-256: a damaged job must not
-            // enter the ensemble looking finished.
-            match finished(&dir, &j.id, true) {
-                Finished::Intact => {}
-                Finished::No => {
-                    report.missing.push(j.id.clone());
-                    continue;
-                }
-                f => {
-                    report
-                        .damaged
-                        .extend(f.problem().map(|why| (j.id.clone(), why)));
-                    continue;
-                }
-            }
+            let Some(entry) = job_entry(&archive, j, &root.join(&j.id), &mut report)? else {
+                continue;
+            };
             let interval = j.spec.measure.clone().unwrap_or_default().interval;
-            data.push(load_job(&dir, seed, interval)?);
+            data.push(load_job(entry, archive.path(&j.id), seed, interval)?);
         }
         if !data.is_empty() {
             loaded.push((cell, data, e, tc));

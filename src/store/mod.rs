@@ -1,9 +1,10 @@
 //! Files, knowing no physics: the frames (`frames`: H5MD 1.1 over HDF5, and the
 //! segment files a running job writes), the telemetry (MCAP), the checkpoints,
 //! crash-consistent writes (`atomic`), the completion marker `DONE` (`done`) and
-//! the sorting of storage faults (`fault`). Nothing here imports the rest of the
-//! crate.
+//! the sorting of storage faults (`fault`), and the observables archive of
+//! finished jobs (`archive`). Nothing here imports the rest of the crate.
 
+pub mod archive;
 pub mod atomic;
 pub mod checkpoint;
 pub mod done;
