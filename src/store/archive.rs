@@ -34,13 +34,14 @@ pub const FORMAT: u32 = 1;
 pub const EXT: &str = "gja";
 /// The zstd level of the payload.
 pub const LEVEL: i32 = 19;
-/// The `/observables` tables an entry keeps (what reduce reads of every job).
-pub const TABLES: [&str; 5] = [
-    "meshes",
-    "meshes_first_half",
-    "meshes_second_half",
-    "tg_center",
-    "exits",
+/// The `/observables` tables an entry keeps (what reduce reads of every
+/// job), with the columns kept (`None`: all of them).
+pub const TABLES: [(&str, Option<&[&str]>); 5] = [
+    ("meshes", None),
+    ("meshes_first_half", None),
+    ("meshes_second_half", None),
+    ("tg_center", None),
+    ("exits", Some(&["vx", "vy"])),
 ];
 /// The particle groups of the snapshot frame.
 pub const SNAPSHOT_GROUPS: [&str; 2] = ["jet", "wall"];
@@ -87,6 +88,53 @@ pub struct DoneFacts {
     pub max_overlap: f64,
 }
 
+/// A column of numbers, kept as `f32` when every value is one exactly
+/// (bit for bit, as the `f32` frames are), else as `f64`: lossless either way.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Column {
+    /// Every value is an `f32`.
+    F32(Vec<f32>),
+    /// The values.
+    F64(Vec<f64>),
+}
+
+impl Column {
+    /// The column of `v`.
+    pub fn of(v: Vec<f64>) -> Self {
+        if v.iter().all(|&x| f64::from(x as f32).to_bits() == x.to_bits()) {
+            Column::F32(v.iter().map(|&x| x as f32).collect())
+        } else {
+            Column::F64(v)
+        }
+    }
+
+    /// Value `k`.
+    pub fn get(&self, k: usize) -> f64 {
+        match self {
+            Column::F32(v) => f64::from(v[k]),
+            Column::F64(v) => v[k],
+        }
+    }
+
+    /// Its length.
+    pub fn len(&self) -> usize {
+        match self {
+            Column::F32(v) => v.len(),
+            Column::F64(v) => v.len(),
+        }
+    }
+
+    /// No values.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The values.
+    pub fn values(&self) -> Vec<f64> {
+        (0..self.len()).map(|k| self.get(k)).collect()
+    }
+}
+
 /// A table kept column by column (neighbouring values of a column are alike,
 /// so they compress well).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -97,33 +145,39 @@ pub struct ArchivedTable {
     pub columns: Vec<String>,
     /// Rows.
     pub rows: u64,
-    /// The values, column after column.
-    pub values: Vec<f64>,
+    /// The values, one [`Column`] per column.
+    pub values: Vec<Column>,
 }
 
 impl ArchivedTable {
     /// A table's columns.
     pub fn of(t: &Table) -> Self {
-        let mut values = Vec::with_capacity(t.rows.len() * t.columns.len());
-        for c in 0..t.columns.len() {
-            values.extend(t.rows.iter().map(|r| r[c]));
-        }
+        Self::select(t, None)
+    }
+
+    /// A table's columns `keep` (those of them it has; all with `None`).
+    pub fn select(t: &Table, keep: Option<&[&str]>) -> Self {
+        let cols: Vec<usize> = (0..t.columns.len())
+            .filter(|&c| keep.is_none_or(|k| k.contains(&t.columns[c].as_str())))
+            .collect();
         ArchivedTable {
             name: t.name.clone(),
-            columns: t.columns.clone(),
+            columns: cols.iter().map(|&c| t.columns[c].clone()).collect(),
             rows: t.rows.len() as u64,
-            values,
+            values: cols
+                .iter()
+                .map(|&c| Column::of(t.rows.iter().map(|r| r[c]).collect()))
+                .collect(),
         }
     }
 
     /// The table as the frames store reads it (row by row).
     pub fn table(&self) -> Table {
-        let n = self.rows as usize;
         Table {
             name: self.name.clone(),
             columns: self.columns.clone(),
-            rows: (0..n)
-                .map(|r| (0..self.columns.len()).map(|c| self.values[c * n + r]).collect())
+            rows: (0..self.rows as usize)
+                .map(|r| self.values.iter().map(|c| c.get(r)).collect())
                 .collect(),
         }
     }
@@ -137,11 +191,11 @@ pub struct ArchivedGroup {
     /// Particle ids.
     pub id: Vec<i64>,
     /// Positions `x`.
-    pub x: Vec<f64>,
+    pub x: Column,
     /// Positions `y`.
-    pub y: Vec<f64>,
+    pub y: Column,
     /// Diameters.
-    pub diameter: Vec<f64>,
+    pub diameter: Column,
     /// Species.
     pub species: Vec<i32>,
 }
@@ -152,8 +206,8 @@ impl ArchivedGroup {
         (0..self.id.len())
             .map(|k| StoredParticle {
                 id: self.id[k],
-                pos: [self.x[k], self.y[k]],
-                diameter: self.diameter[k],
+                pos: [self.x.get(k), self.y.get(k)],
+                diameter: self.diameter.get(k),
                 species: self.species[k],
             })
             .collect()
@@ -194,7 +248,7 @@ impl Entry {
         let frames = dir.join("frames.h5");
         let tables = TABLES
             .iter()
-            .map(|n| read_table(&frames, n).map(|t| ArchivedTable::of(&t)))
+            .map(|(n, keep)| read_table(&frames, n).map(|t| ArchivedTable::select(&t, *keep)))
             .collect::<Result<_, _>>()?;
         let mut t = f64::NAN;
         let mut groups = Vec::new();
@@ -206,9 +260,9 @@ impl Entry {
             groups.push(ArchivedGroup {
                 name: g.to_string(),
                 id: ps.iter().map(|p| p.id).collect(),
-                x: ps.iter().map(|p| p.pos[0]).collect(),
-                y: ps.iter().map(|p| p.pos[1]).collect(),
-                diameter: ps.iter().map(|p| p.diameter).collect(),
+                x: Column::of(ps.iter().map(|p| p.pos[0]).collect()),
+                y: Column::of(ps.iter().map(|p| p.pos[1]).collect()),
+                diameter: Column::of(ps.iter().map(|p| p.diameter).collect()),
                 species: ps.iter().map(|p| p.species).collect(),
             });
         }

@@ -21,15 +21,18 @@ fn entry(id: &str) -> Entry {
             grains_left: 8,
             max_overlap: 0.01,
         },
-        tables: TABLES.iter().map(|n| ArchivedTable::of(&table(n, 3, 4))).collect(),
+        tables: TABLES
+            .iter()
+            .map(|(n, _)| ArchivedTable::of(&table(n, 3, 4)))
+            .collect(),
         snapshot: Snapshot {
             t: 2.5,
             groups: vec![ArchivedGroup {
                 name: "jet".into(),
                 id: vec![3, 1],
-                x: vec![0.5, f64::NAN],
-                y: vec![-1.0, 2.0],
-                diameter: vec![1.0, 1.4],
+                x: Column::of(vec![0.5, f64::NAN]),
+                y: Column::of(vec![-1.0, 2.0]),
+                diameter: Column::of(vec![1.0, 1.4]),
                 species: vec![0, 1],
             }],
             contacts: ArchivedTable::of(&table(SNAPSHOT_CONTACTS, 4, 0)),
@@ -39,8 +42,12 @@ fn entry(id: &str) -> Entry {
 
 #[test]
 fn a_table_comes_back_row_by_row() {
-    let t = table("meshes", 3, 5);
+    let mut t = table("meshes", 3, 5);
+    t.rows[2][1] = 0.1;
     assert_eq!(ArchivedTable::of(&t).table(), t);
+    let s = ArchivedTable::select(&t, Some(&["c2", "c0", "none"])).table();
+    assert_eq!(s.columns, ["c0", "c2"]);
+    assert_eq!(s.rows[4], [t.rows[4][0], t.rows[4][2]]);
 }
 
 #[test]
@@ -52,7 +59,10 @@ fn an_entry_round_trips_and_its_bytes_are_fixed() {
     let d = Entry::decode(&b).unwrap();
     assert_eq!(d.tables, e.tables);
     assert_eq!(d.job, e.job);
-    assert!(d.snapshot.groups[0].x[1].is_nan());
+    assert!(d.snapshot.groups[0].x.get(1).is_nan());
+    // 1.4 is no f32: kept as f64, exactly.
+    assert_eq!(d.snapshot.groups[0].diameter, Column::F64(vec![1.0, 1.4]));
+    assert_eq!(d.snapshot.groups[0].y, Column::F32(vec![-1.0, 2.0]));
     assert_eq!(d.snapshot.groups[0].particles()[0].pos, [0.5, -1.0]);
 }
 
