@@ -72,8 +72,13 @@ fn ids(d: &Path) -> Vec<String> {
     c.jobs.iter().map(|j| j.id.clone()).collect()
 }
 
+/// The entry of job `id`, as the commands name it (relative to `d`).
+fn entry_name(id: &str) -> PathBuf {
+    granjet::store::archive::Archive::of_results(Path::new("results")).path(id)
+}
+
 fn entry(d: &Path, id: &str) -> PathBuf {
-    granjet::store::archive::Archive::of_results(&d.join("results")).path(id)
+    d.join(entry_name(id))
 }
 
 fn setup() -> (tempfile::TempDir, Vec<String>) {
@@ -130,7 +135,7 @@ fn reduce_from_the_archive_is_reduce_from_the_job_directories() {
     flip(&entry(d, &ids[3]), 40);
     let out = granjet(&["reduce", "c.toml"], d);
     assert!(
-        out.contains(&format!("archive entry {}", entry(d, &ids[3]).display()))
+        out.contains(&format!("archive entry {}", entry_name(&ids[3]).display()))
             && out.contains("reduced 3 jobs"),
         "{out}"
     );
@@ -157,14 +162,14 @@ fn run_and_status_count_archived_jobs_done_and_redo_a_damaged_one() {
     assert!(rows[1]["problem"]
         .as_str()
         .unwrap()
-        .contains(&entry(d, &ids[1]).display().to_string()));
+        .contains(&entry_name(&ids[1]).display().to_string()));
     assert_eq!(state(2), "done", "{st}");
     assert_eq!(state(3), "done", "{st}");
 
     let out = granjet(&["run", "c.toml", "--jobs", "2"], d);
     for k in [1, 2] {
         assert!(
-            out.contains(&format!("archive entry {}", entry(d, &ids[k]).display())),
+            out.contains(&format!("archive entry {}", entry_name(&ids[k]).display())),
             "{out}"
         );
     }
@@ -180,10 +185,7 @@ fn run_and_status_count_archived_jobs_done_and_redo_a_damaged_one() {
     assert_eq!(tree(&d.join("results/archive")), entries);
     let st = granjet(&["status", "c.toml", "--json"], d);
     let rows: serde_json::Value = serde_json::from_str(&st).unwrap();
-    assert!(
-        (0..4).all(|k| rows[k]["state"] == "done"),
-        "{st}"
-    );
+    assert!((0..4).all(|k| rows[k]["state"] == "done"), "{st}");
 }
 
 #[test]
@@ -218,16 +220,28 @@ fn clean_removes_the_heavy_files_of_archived_jobs_only() {
     let before = tree(&d.join("results"));
 
     let out = granjet(&["clean", "c.toml", "--dry-run"], d);
-    assert_eq!(tree(&d.join("results")), before, "--dry-run removed something");
-    let frames0 = jobs.join(&ids[0]).join("frames.h5");
-    let n = std::fs::metadata(&frames0).unwrap().len();
+    assert_eq!(
+        tree(&d.join("results")),
+        before,
+        "--dry-run removed something"
+    );
+    let frames0 = Path::new("results/tiny/jobs")
+        .join(&ids[0])
+        .join("frames.h5");
+    let n = std::fs::metadata(d.join(&frames0)).unwrap().len();
     assert!(
         out.contains(&format!("would remove {} ({n} bytes)", frames0.display())),
         "{out}"
     );
     for k in [1, 2, 3] {
-        assert!(!out.contains(&ids[k]), "{out}");
+        let dir = Path::new("results/tiny/jobs").join(&ids[k]);
+        let dir = dir.display();
+        assert!(!out.contains(&format!("would remove {dir}")), "{out}");
     }
+    assert!(
+        out.contains(&format!("archive entry {}", entry_name(&ids[3]).display())),
+        "{out}"
+    );
 
     let out = granjet(&["clean", "c.toml"], d);
     for h in heavy {

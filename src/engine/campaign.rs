@@ -211,7 +211,14 @@ fn run_one(
         Lookup::Valid(_) => return Ok(Some(Outcome::Done(None))),
         Lookup::Damaged { path, why } => eprintln!(
             "{}",
-            archived::damaged_warning(&path, &why, &format!("job {} is archived again from its finished directory, or run again", j.id))
+            archived::damaged_warning(
+                &path,
+                &why,
+                &format!(
+                    "job {} is archived again from its finished directory, or run again",
+                    j.id
+                )
+            )
         ),
         Lookup::Absent => {}
     }

@@ -273,7 +273,10 @@ fn job_entry(
                 "{}",
                 damaged_warning(&path, &why, "the job is read from its directory")
             );
-            bad_entry = Some(format!("archive entry {} is damaged: {why}", path.display()));
+            bad_entry = Some(format!(
+                "archive entry {} is damaged: {why}",
+                path.display()
+            ));
         }
         Lookup::Absent => {}
     }

@@ -101,7 +101,9 @@ pub enum Column {
 impl Column {
     /// The column of `v`.
     pub fn of(v: Vec<f64>) -> Self {
-        if v.iter().all(|&x| f64::from(x as f32).to_bits() == x.to_bits()) {
+        if v.iter()
+            .all(|&x| f64::from(x as f32).to_bits() == x.to_bits())
+        {
             Column::F32(v.iter().map(|&x| x as f32).collect())
         } else {
             Column::F64(v)
@@ -361,10 +363,12 @@ fn read_done(dir: &Path) -> Result<DoneFacts, ArchiveError> {
         frames: int("frames")?,
         exits: int("exits")?,
         grains_left: int("grains_left")?,
-        max_overlap: v["max_overlap"].as_f64().ok_or_else(|| ArchiveError::Invalid {
-            path: path.clone(),
-            why: "field `max_overlap` is missing or not a number; run the job again".into(),
-        })?,
+        max_overlap: v["max_overlap"]
+            .as_f64()
+            .ok_or_else(|| ArchiveError::Invalid {
+                path: path.clone(),
+                why: "field `max_overlap` is missing or not a number; run the job again".into(),
+            })?,
     })
 }
 

@@ -92,6 +92,8 @@ fn the_archive_finds_valid_entries_and_names_damaged_ones() {
     let mut b = std::fs::read(&p).unwrap();
     b[30] ^= 1;
     std::fs::write(&p, b).unwrap();
-    assert!(matches!(a.lookup("ab12"), Lookup::Damaged { path, why } if path == p && why.contains("checksum")));
+    assert!(
+        matches!(a.lookup("ab12"), Lookup::Damaged { path, why } if path == p && why.contains("checksum"))
+    );
     assert!(a.write(&entry("../x")).is_err());
 }
