@@ -423,6 +423,8 @@ fn damaged_products_of_finished_jobs_are_found_and_made_again() {
         .status()
         .unwrap();
     assert!(copy.success());
+    // Without the archive: its valid entries would count the jobs done.
+    std::fs::remove_dir_all(w.path("damaged/archive")).unwrap();
     let job = |k: usize| w.path(&format!("damaged/faults/jobs/{}", ids[k]));
     // Truncated frames of job 0, telemetry of job 1 overwritten with garbage
     // of the same length.
