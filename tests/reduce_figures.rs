@@ -124,6 +124,8 @@ fn run_reduce_figures_end_to_end_and_again_identically() {
     let at = bytes.len() - 100;
     bytes[at] ^= 0x40;
     std::fs::write(&frames, &bytes).unwrap();
+    // Without the archive, whose entries would stand for the job directories.
+    std::fs::remove_dir_all(d.join("results/archive")).unwrap();
     let out = granjet(&["reduce", "c.toml"], d);
     assert!(out.contains("reduced 3 jobs in 2 cells"), "{out}");
     assert!(
