@@ -295,14 +295,22 @@ fn a_killed_reduce_leaves_the_old_outputs_or_the_new_never_a_mix() {
     // Killed the first time: no outputs at all, not some of them.
     assert!(killed(reduce(d, true)));
     assert!(!out.exists(), "a killed first reduce leaves no reduce/");
-    // The old outputs: with one job left out.
+    // The old outputs: with one job left out (its directory and its archive entry).
     let jobs = job_dirs(&reference);
-    let aside = d.join("aside");
+    let id = jobs[0].file_name().unwrap().to_string_lossy().into_owned();
+    let entry = reference
+        .join("archive")
+        .join(&id[..2])
+        .join(format!("{id}.gja"));
+    assert!(entry.is_file(), "{} missing", entry.display());
+    let (aside, entry_aside) = (d.join("aside"), d.join("aside.gja"));
     std::fs::rename(&jobs[0], &aside).unwrap();
+    std::fs::rename(&entry, &entry_aside).unwrap();
     assert!(reduce(d, false).success());
     let old = outputs(&out);
     assert_eq!(old.len(), 14);
     std::fs::rename(&aside, &jobs[0]).unwrap();
+    std::fs::rename(&entry_aside, &entry).unwrap();
     // Killed between writing two of the new outputs: the old ones, whole.
     assert!(killed(reduce(d, true)));
     assert!(outputs(&out) == old, "a killed reduce changed reduce/");
