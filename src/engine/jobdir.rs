@@ -530,7 +530,16 @@ fn join_products(
         .map(|s| s.1)
         .collect();
     let tel_tmp = dir.join(".telemetry.mcap.tmp");
-    telemetry::join(&tel, &tel_tmp)
+    // The same text the job id is hashed from (but the name): the same job, the same bytes.
+    let job = serde_json::to_string(spec).expect("a job serialises");
+    let provenance = telemetry::Provenance {
+        job_id: crate::campaign::id::job_id(spec),
+        engine_version: crate::build_info::ENGINE_VERSION.to_string(),
+        physics_version: crate::PHYSICS_VERSION.to_string(),
+        cargo_lock_sha256: crate::build_info::CARGO_LOCK_HASH.to_string(),
+        job,
+    };
+    telemetry::join(&tel, &tel_tmp, Some(&provenance))
         .map_err(Error::telemetry_during("write the joined telemetry"))?;
     let telemetry = dir.join("telemetry.mcap");
     std::fs::rename(&tel_tmp, &telemetry)

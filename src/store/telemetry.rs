@@ -47,13 +47,16 @@
 //! iteration order of a `HashMap` with a randomly seeded hasher, so [`TelemetryWriter::finish`]
 //! puts them back into id order and recomputes the summary CRC. Each group keeps its length,
 //! so the summary offsets stay valid. The result is a standard, fully indexed MCAP file.
+//! The metadata index records (one per Metadata record, see [`Provenance`]) come from a
+//! `Vec` in write order, and the record's map is a `BTreeMap` written in key order: they
+//! need no sorting, and the hand sort leaves every run but schemas and channels as written.
 
 use std::collections::BTreeMap;
 use std::fs::{File, OpenOptions};
 use std::io::{self, BufWriter, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
-use mcap::records::{op, MessageHeader, Record as McapRecord};
+use mcap::records::{op, MessageHeader, Metadata, Record as McapRecord};
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use mcap::{Compression, McapError, WriteOptions, Writer};
 use serde::{Deserialize, Serialize};
@@ -222,6 +225,47 @@ pub struct CheckpointMsg {
     pub file: String,
 }
 
+/// The header's `library` of a file written without [`Provenance`] (a job's segments, a
+/// [`TelemetryWriter::create`] file): where this module is, the engine's version is not
+/// known, so it names the package's version.
+const PACKAGE_LIBRARY: &str = concat!("granjet-", env!("CARGO_PKG_VERSION"));
+
+/// Name of the Metadata record a joined job file carries ([`Provenance`]).
+pub const METADATA_NAME: &str = "granjet";
+
+/// Where a job's joined telemetry comes from, given by the engine (this layer knows neither
+/// the build nor the job). [`join`] writes it as the Metadata record [`METADATA_NAME`], whose
+/// keys are the field names, and names `granjet <engine_version>` in the header.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Provenance {
+    /// The job's id, as in its `DONE`.
+    pub job_id: String,
+    /// The engine's version (`git describe` of the build).
+    pub engine_version: String,
+    /// The physics version the job ran with.
+    pub physics_version: String,
+    /// SHA-256 of the build's Cargo.lock, `sha256:<hex>`.
+    pub cargo_lock_sha256: String,
+    /// The resolved job, as JSON.
+    pub job: String,
+}
+
+impl Provenance {
+    /// The record's key-value map (sorted by key, as MCAP writes a map).
+    pub fn to_map(&self) -> BTreeMap<String, String> {
+        [
+            ("job_id", &self.job_id),
+            ("engine_version", &self.engine_version),
+            ("physics_version", &self.physics_version),
+            ("cargo_lock_sha256", &self.cargo_lock_sha256),
+            ("job", &self.job),
+        ]
+        .into_iter()
+        .map(|(k, v)| (k.to_string(), v.clone()))
+        .collect()
+    }
+}
+
 /// One topic: its name, schema name and schema text.
 struct TopicSpec {
     topic: &'static str,
@@ -267,13 +311,13 @@ pub fn schemas() -> Vec<(&'static str, &'static str)> {
 }
 
 /// The writer's options; every one that shapes the bytes is spelled out, none left to a
-/// library default.
+/// library default. `library` goes into the header.
 /// The writer's options; `compression` of the chunks: zstd for a file that stays, none for
 /// a segment (which only the join reads, decompressing what it compressed).
-fn write_options(compression: Option<Compression>) -> WriteOptions {
+fn write_options(compression: Option<Compression>, library: &str) -> WriteOptions {
     WriteOptions::new()
         .profile("")
-        .library(concat!("granjet-", env!("CARGO_PKG_VERSION")))
+        .library(library)
         .compression(compression)
         .compression_level(3)
         .compression_threads(0)
@@ -283,6 +327,7 @@ fn write_options(compression: Option<Compression>) -> WriteOptions {
         .emit_summary_records(true)
         .emit_summary_offsets(true)
         .emit_message_indexes(true)
+        .emit_metadata_indexes(true)
         .calculate_chunk_crcs(true)
         .calculate_data_section_crc(true)
         .calculate_summary_section_crc(true)
@@ -334,17 +379,21 @@ impl TelemetryWriter {
     /// Create (truncate) a telemetry file, its chunks compressed (zstd, level 3); registers
     /// the four schemas and channels up front in a fixed order.
     pub fn create(path: &Path) -> Result<Self, TelemetryError> {
-        Self::create_with(path, Some(Compression::Zstd))
+        Self::create_with(path, Some(Compression::Zstd), PACKAGE_LIBRARY)
     }
 
     /// Create (truncate) a job's segment file, as [`create`](Self::create) but with its
     /// chunks stored uncompressed: [`join`] reads every segment back and compresses the
     /// joined file, so compressing a segment would be work thrown away.
     pub fn create_segment(path: &Path) -> Result<Self, TelemetryError> {
-        Self::create_with(path, None)
+        Self::create_with(path, None, PACKAGE_LIBRARY)
     }
 
-    fn create_with(path: &Path, compression: Option<Compression>) -> Result<Self, TelemetryError> {
+    fn create_with(
+        path: &Path,
+        compression: Option<Compression>,
+        library: &str,
+    ) -> Result<Self, TelemetryError> {
         // Read access too: `finish` reads the summary back to put it in order.
         let file = OpenOptions::new()
             .read(true)
@@ -353,7 +402,7 @@ impl TelemetryWriter {
             .truncate(true)
             .open(path)
             .map_err(io_err(path))?;
-        let mut writer = write_options(compression)
+        let mut writer = write_options(compression, library)
             .create(BufWriter::new(file))
             .map_err(mcap_err(path))?;
         let mut channels = [0u16; 4];
@@ -438,6 +487,29 @@ impl TelemetryWriter {
             return Err(mcap_err(&self.path)(e));
         }
         self.sequence[k] = self.sequence[k].wrapping_add(1);
+        Ok(())
+    }
+
+    /// Write a Metadata record (which closes the open chunk) and its index.
+    fn metadata(
+        &mut self,
+        name: &str,
+        map: BTreeMap<String, String>,
+    ) -> Result<(), TelemetryError> {
+        let writer = self
+            .writer
+            .as_mut()
+            .ok_or_else(|| failed_before(&self.path))?;
+        let record = Metadata {
+            name: name.to_string(),
+            metadata: map,
+        };
+        if let Err(e) = writer.write_metadata(&record) {
+            if let Some(w) = self.writer.take() {
+                abandon(w);
+            }
+            return Err(mcap_err(&self.path)(e));
+        }
         Ok(())
     }
 
@@ -992,7 +1064,15 @@ impl JsonParser<'_> {
 /// may be one of the segments; if writing `out` fails, it may be left holding only part of the
 /// messages. A segment with a topic, message encoding or schema other than this build's is
 /// rejected with [`TelemetryError::Format`].
-pub fn join(segments: &[PathBuf], out: &Path) -> Result<(), TelemetryError> {
+///
+/// With a `provenance`, the header names `granjet <engine_version>` and a Metadata record
+/// [`METADATA_NAME`] follows the last message (so the message chunks are the same as
+/// without it), indexed in the summary; without, the bytes are those of a single file.
+pub fn join(
+    segments: &[PathBuf],
+    out: &Path,
+    provenance: Option<&Provenance>,
+) -> Result<(), TelemetryError> {
     let mut all = Vec::with_capacity(segments.len());
     for path in segments {
         let contents = read_contents(path)?;
@@ -1022,11 +1102,18 @@ pub fn join(segments: &[PathBuf], out: &Path) -> Result<(), TelemetryError> {
         }
         all.push((topic_of, contents.messages));
     }
-    let mut writer = TelemetryWriter::create(out)?;
+    let library = match provenance {
+        Some(p) => format!("granjet {}", p.engine_version),
+        None => PACKAGE_LIBRARY.to_string(),
+    };
+    let mut writer = TelemetryWriter::create_with(out, Some(Compression::Zstd), &library)?;
     for (topic_of, messages) in &all {
         for m in messages {
             writer.raw(topic_of[&m.channel], m.log_time, m.publish_time, &m.data)?;
         }
+    }
+    if let Some(p) = provenance {
+        writer.metadata(METADATA_NAME, p.to_map())?;
     }
     writer.finish()
 }

@@ -281,7 +281,7 @@ fn join_equals_single_file() {
     let single = dir.path().join("single.mcap");
     write(&single, &calls);
     let joined = dir.path().join("joined.mcap");
-    join(&segments, &joined).unwrap();
+    join(&segments, &joined, None).unwrap();
     assert_eq!(read_all(&joined).unwrap(), read_all(&single).unwrap());
     assert_eq!(read_all(&joined).unwrap(), expected(&calls));
     let bytes = std::fs::read(&joined).unwrap();
@@ -294,9 +294,9 @@ fn join_equals_single_file() {
     assert!(chunks >= 2, "{chunks} chunks");
     // Joining one segment reproduces it; joining in place works.
     let again = dir.path().join("again.mcap");
-    join(&segments[1..2], &again).unwrap();
+    join(&segments[1..2], &again, None).unwrap();
     assert!(std::fs::read(&again).unwrap() == std::fs::read(&segments[1]).unwrap());
-    join(&segments, &segments[0]).unwrap();
+    join(&segments, &segments[0], None).unwrap();
     assert!(std::fs::read(&segments[0]).unwrap() == std::fs::read(&single).unwrap());
 }
 
@@ -320,7 +320,12 @@ fn join_rejects_foreign_channels() {
     // read_all takes any JSON channel...
     assert_eq!(read_all(&path).unwrap()[0].topic, "/other");
     // ...join only this module's.
-    let err = join(std::slice::from_ref(&path), &dir.path().join("out.mcap")).unwrap_err();
+    let err = join(
+        std::slice::from_ref(&path),
+        &dir.path().join("out.mcap"),
+        None,
+    )
+    .unwrap_err();
     assert!(matches!(err, TelemetryError::Format { .. }), "{err}");
     assert!(err.to_string().contains("foreign.mcap"), "{err}");
 }
@@ -459,7 +464,7 @@ fn empty_segment_is_valid() {
     TelemetryWriter::create(&path).unwrap().finish().unwrap();
     assert!(read_all(&path).unwrap().is_empty());
     let joined = dir.path().join("joined.mcap");
-    join(&[], &joined).unwrap();
+    join(&[], &joined, None).unwrap();
     assert!(std::fs::read(&joined).unwrap() == std::fs::read(&path).unwrap());
 }
 
@@ -530,4 +535,79 @@ fn schemas_describe_the_messages() {
 fn writer_is_send() {
     fn send<T: Send>() {}
     send::<TelemetryWriter>();
+}
+
+fn provenance() -> Provenance {
+    Provenance {
+        job_id: "0123abcd".into(),
+        engine_version: "v1.2-3-gdeadbee".into(),
+        physics_version: "2".into(),
+        cargo_lock_sha256: format!("sha256:{}", "ab".repeat(32)),
+        job: r#"{"name":null,"phi0":0.5}"#.into(),
+    }
+}
+
+/// The header record's library field, read with the mcap crate.
+fn header_library(bytes: &[u8]) -> String {
+    let at = mcap::MAGIC.len();
+    assert_eq!(bytes[at], mcap::records::op::HEADER);
+    let len = u64::from_le_bytes(bytes[at + 1..at + 9].try_into().unwrap()) as usize;
+    match mcap::parse_record(op::HEADER, &bytes[at + 9..at + 9 + len]).unwrap() {
+        McapRecord::Header(h) => h.library,
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
+fn join_with_provenance_writes_the_metadata_record() {
+    let dir = tempfile::tempdir().unwrap();
+    let calls = calls(400);
+    let (a, b) = (&calls[..150], &calls[150..]);
+    let segments: Vec<PathBuf> = [a, b]
+        .iter()
+        .enumerate()
+        .map(|(i, part)| {
+            let p = dir.path().join(format!("seg{i}.mcap"));
+            write(&p, part);
+            p
+        })
+        .collect();
+    let p = provenance();
+    let joined = dir.path().join("joined.mcap");
+    join(&segments, &joined, Some(&p)).unwrap();
+    // The messages are those of the segments, all CRCs check.
+    assert_eq!(read_all(&joined).unwrap(), expected(&calls));
+    let bytes = std::fs::read(&joined).unwrap();
+    assert_eq!(header_library(&bytes), "granjet v1.2-3-gdeadbee");
+    // The summary indexes exactly one Metadata record, `granjet`, with every key.
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    assert_eq!(summary.metadata_indexes.len(), 1);
+    let index = &summary.metadata_indexes[0];
+    assert_eq!(index.name, METADATA_NAME);
+    let m = mcap::read::metadata(&bytes, index).unwrap();
+    assert_eq!(m.name, "granjet");
+    assert_eq!(m.metadata, p.to_map());
+    assert_eq!(m.metadata["job_id"], "0123abcd");
+    assert_eq!(m.metadata["physics_version"], "2");
+    assert_eq!(m.metadata["cargo_lock_sha256"], p.cargo_lock_sha256);
+    assert_eq!(m.metadata["job"], p.job);
+    assert_eq!(m.metadata["engine_version"], p.engine_version);
+    // A reader front to back meets it too.
+    let linear: Vec<_> = mcap::read::LinearReader::new(&bytes)
+        .unwrap()
+        .filter_map(|r| match r.unwrap() {
+            McapRecord::Metadata(m) => Some(m),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(linear, vec![m]);
+    // Deterministic: the same join gives the same bytes; the record is what differs from
+    // a join without one.
+    let again = dir.path().join("again.mcap");
+    join(&segments, &again, Some(&p)).unwrap();
+    assert!(std::fs::read(&again).unwrap() == bytes);
+    let plain = dir.path().join("plain.mcap");
+    join(&segments, &plain, None).unwrap();
+    assert!(std::fs::read(&plain).unwrap() != bytes);
+    assert_eq!(read_all(&plain).unwrap(), read_all(&joined).unwrap());
 }
