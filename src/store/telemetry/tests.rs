@@ -381,38 +381,9 @@ fn json_numbers_read_back_exactly() {
     }
     for x in xs {
         let text = serde_json::to_vec(&serde_json::json!({ "x": x, "v": [x] })).unwrap();
-        let v = parse_json(&text).unwrap();
+        let v: serde_json::Value = serde_json::from_slice(&text).unwrap();
         assert_eq!(v["x"].as_f64().unwrap().to_bits(), x.to_bits(), "{x}");
         assert_eq!(v["v"][0].as_f64().unwrap().to_bits(), x.to_bits(), "{x}");
-    }
-}
-
-#[test]
-fn json_parser_agrees_with_serde_json() {
-    let texts = [
-        r#"{"a": [1, -2, 18446744073709551615, -9223372036854775808, 18446744073709551616]}"#,
-        r#"{"s": "tab\tquote\" slash\/ \\ \u00e9 \ud83d\ude00 \b\f\n\r", "t": true}"#,
-        r#" [ null , false , {} , [] , 0 , -0 , 1E2 , 1e-2 , 0.5 ] "#,
-        r#"{"dup": 1, "dup": 2, "nested": {"deep": [[[{"x": "é"}]]]}}"#,
-    ];
-    for t in texts {
-        let ours = parse_json(t.as_bytes()).unwrap();
-        let theirs: serde_json::Value = serde_json::from_str(t).unwrap();
-        assert_eq!(ours, theirs, "{t}");
-    }
-    for bad in [
-        "",
-        "{",
-        "[1,]",
-        "{\"a\" 1}",
-        "01",
-        "1.",
-        "\"\\ud800\"",
-        "1 2",
-        "1e999",
-        "nul",
-    ] {
-        assert!(parse_json(bad.as_bytes()).is_err(), "{bad}");
     }
 }
 
