@@ -47,13 +47,16 @@
 //! iteration order of a `HashMap` with a randomly seeded hasher, so [`TelemetryWriter::finish`]
 //! puts them back into id order and recomputes the summary CRC. Each group keeps its length,
 //! so the summary offsets stay valid. The result is a standard, fully indexed MCAP file.
+//! The metadata index records (one per Metadata record, see [`Provenance`]) come from a
+//! `Vec` in write order, and the record's map is a `BTreeMap` written in key order: they
+//! need no sorting, and the hand sort leaves every run but schemas and channels as written.
 
 use std::collections::BTreeMap;
 use std::fs::{File, OpenOptions};
 use std::io::{self, BufWriter, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
-use mcap::records::{op, MessageHeader, Record as McapRecord};
+use mcap::records::{op, MessageHeader, Metadata, Record as McapRecord};
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use mcap::{Compression, McapError, WriteOptions, Writer};
 use serde::{Deserialize, Serialize};
@@ -222,6 +225,47 @@ pub struct CheckpointMsg {
     pub file: String,
 }
 
+/// The header's `library` of a file written without [`Provenance`] (a job's segments, a
+/// [`TelemetryWriter::create`] file): where this module is, the engine's version is not
+/// known, so it names the package's version.
+const PACKAGE_LIBRARY: &str = concat!("granjet-", env!("CARGO_PKG_VERSION"));
+
+/// Name of the Metadata record a joined job file carries ([`Provenance`]).
+pub const METADATA_NAME: &str = "granjet";
+
+/// Where a job's joined telemetry comes from, given by the engine (this layer knows neither
+/// the build nor the job). [`join`] writes it as the Metadata record [`METADATA_NAME`], whose
+/// keys are the field names, and names `granjet <engine_version>` in the header.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Provenance {
+    /// The job's id, as in its `DONE`.
+    pub job_id: String,
+    /// The engine's version (`git describe` of the build).
+    pub engine_version: String,
+    /// The physics version the job ran with.
+    pub physics_version: String,
+    /// SHA-256 of the build's Cargo.lock, `sha256:<hex>`.
+    pub cargo_lock_sha256: String,
+    /// The resolved job, as JSON.
+    pub job: String,
+}
+
+impl Provenance {
+    /// The record's key-value map (sorted by key, as MCAP writes a map).
+    pub fn to_map(&self) -> BTreeMap<String, String> {
+        [
+            ("job_id", &self.job_id),
+            ("engine_version", &self.engine_version),
+            ("physics_version", &self.physics_version),
+            ("cargo_lock_sha256", &self.cargo_lock_sha256),
+            ("job", &self.job),
+        ]
+        .into_iter()
+        .map(|(k, v)| (k.to_string(), v.clone()))
+        .collect()
+    }
+}
+
 /// One topic: its name, schema name and schema text.
 struct TopicSpec {
     topic: &'static str,
@@ -267,13 +311,13 @@ pub fn schemas() -> Vec<(&'static str, &'static str)> {
 }
 
 /// The writer's options; every one that shapes the bytes is spelled out, none left to a
-/// library default.
+/// library default. `library` goes into the header.
 /// The writer's options; `compression` of the chunks: zstd for a file that stays, none for
 /// a segment (which only the join reads, decompressing what it compressed).
-fn write_options(compression: Option<Compression>) -> WriteOptions {
+fn write_options(compression: Option<Compression>, library: &str) -> WriteOptions {
     WriteOptions::new()
         .profile("")
-        .library(concat!("granjet-", env!("CARGO_PKG_VERSION")))
+        .library(library)
         .compression(compression)
         .compression_level(3)
         .compression_threads(0)
@@ -283,6 +327,7 @@ fn write_options(compression: Option<Compression>) -> WriteOptions {
         .emit_summary_records(true)
         .emit_summary_offsets(true)
         .emit_message_indexes(true)
+        .emit_metadata_indexes(true)
         .calculate_chunk_crcs(true)
         .calculate_data_section_crc(true)
         .calculate_summary_section_crc(true)
@@ -334,17 +379,21 @@ impl TelemetryWriter {
     /// Create (truncate) a telemetry file, its chunks compressed (zstd, level 3); registers
     /// the four schemas and channels up front in a fixed order.
     pub fn create(path: &Path) -> Result<Self, TelemetryError> {
-        Self::create_with(path, Some(Compression::Zstd))
+        Self::create_with(path, Some(Compression::Zstd), PACKAGE_LIBRARY)
     }
 
     /// Create (truncate) a job's segment file, as [`create`](Self::create) but with its
     /// chunks stored uncompressed: [`join`] reads every segment back and compresses the
     /// joined file, so compressing a segment would be work thrown away.
     pub fn create_segment(path: &Path) -> Result<Self, TelemetryError> {
-        Self::create_with(path, None)
+        Self::create_with(path, None, PACKAGE_LIBRARY)
     }
 
-    fn create_with(path: &Path, compression: Option<Compression>) -> Result<Self, TelemetryError> {
+    fn create_with(
+        path: &Path,
+        compression: Option<Compression>,
+        library: &str,
+    ) -> Result<Self, TelemetryError> {
         // Read access too: `finish` reads the summary back to put it in order.
         let file = OpenOptions::new()
             .read(true)
@@ -353,7 +402,7 @@ impl TelemetryWriter {
             .truncate(true)
             .open(path)
             .map_err(io_err(path))?;
-        let mut writer = write_options(compression)
+        let mut writer = write_options(compression, library)
             .create(BufWriter::new(file))
             .map_err(mcap_err(path))?;
         let mut channels = [0u16; 4];
@@ -438,6 +487,29 @@ impl TelemetryWriter {
             return Err(mcap_err(&self.path)(e));
         }
         self.sequence[k] = self.sequence[k].wrapping_add(1);
+        Ok(())
+    }
+
+    /// Write a Metadata record (which closes the open chunk) and its index.
+    fn metadata(
+        &mut self,
+        name: &str,
+        map: BTreeMap<String, String>,
+    ) -> Result<(), TelemetryError> {
+        let writer = self
+            .writer
+            .as_mut()
+            .ok_or_else(|| failed_before(&self.path))?;
+        let record = Metadata {
+            name: name.to_string(),
+            metadata: map,
+        };
+        if let Err(e) = writer.write_metadata(&record) {
+            if let Some(w) = self.writer.take() {
+                abandon(w);
+            }
+            return Err(mcap_err(&self.path)(e));
+        }
         Ok(())
     }
 
@@ -729,7 +801,8 @@ pub fn read_all(path: &Path) -> Result<Vec<Record>, TelemetryError> {
         .into_iter()
         .map(|m| {
             let topic = contents.channels[&m.channel].topic.clone();
-            match parse_json(&m.data) {
+            // `float_roundtrip` (on in Cargo.toml): every float reads back as written.
+            match serde_json::from_slice(&m.data) {
                 Ok(json) => Ok(Record {
                     topic,
                     log_time: m.log_time,
@@ -747,242 +820,6 @@ pub fn read_all(path: &Path) -> Result<Vec<Record>, TelemetryError> {
     Ok(records)
 }
 
-/// JSON text to a [`serde_json::Value`], every number parsed correctly rounded.
-///
-/// serde_json without its `float_roundtrip` feature (off in this crate) parses some floats
-/// one unit in the last place off, so a message would not read back as the value written.
-/// serde_json checks the text first (its errors give line and column); then this parser
-/// builds the value, with `str::parse::<f64>` for every number with a fraction or exponent.
-fn parse_json(text: &[u8]) -> Result<serde_json::Value, serde_json::Error> {
-    serde_json::from_slice::<serde::de::IgnoredAny>(text)?;
-    let mut p = JsonParser { s: text, i: 0 };
-    p.ws();
-    let v = p.value(0)?;
-    p.ws();
-    if p.i != p.s.len() {
-        return Err(p.err("trailing characters"));
-    }
-    Ok(v)
-}
-
-/// A strict RFC 8259 parser over a byte slice (see [`parse_json`]).
-struct JsonParser<'a> {
-    s: &'a [u8],
-    i: usize,
-}
-
-impl JsonParser<'_> {
-    /// serde_json's recursion limit.
-    const MAX_DEPTH: usize = 128;
-
-    fn err(&self, what: &str) -> serde_json::Error {
-        serde::de::Error::custom(format_args!("{what} at byte {}", self.i))
-    }
-
-    fn peek(&self) -> Option<u8> {
-        self.s.get(self.i).copied()
-    }
-
-    fn ws(&mut self) {
-        while let Some(b' ' | b'\t' | b'\n' | b'\r') = self.peek() {
-            self.i += 1;
-        }
-    }
-
-    fn eat(&mut self, b: u8) -> bool {
-        let hit = self.peek() == Some(b);
-        self.i += usize::from(hit);
-        hit
-    }
-
-    fn value(&mut self, depth: usize) -> Result<serde_json::Value, serde_json::Error> {
-        use serde_json::Value;
-        if depth > Self::MAX_DEPTH {
-            return Err(self.err("recursion limit exceeded"));
-        }
-        match self.peek() {
-            Some(b'{') => {
-                self.i += 1;
-                let mut map = serde_json::Map::new();
-                self.ws();
-                if self.eat(b'}') {
-                    return Ok(Value::Object(map));
-                }
-                loop {
-                    self.ws();
-                    if self.peek() != Some(b'"') {
-                        return Err(self.err("expected a key"));
-                    }
-                    let key = self.string()?;
-                    self.ws();
-                    if !self.eat(b':') {
-                        return Err(self.err("expected `:`"));
-                    }
-                    self.ws();
-                    let v = self.value(depth + 1)?;
-                    map.insert(key, v);
-                    self.ws();
-                    if self.eat(b'}') {
-                        return Ok(Value::Object(map));
-                    }
-                    if !self.eat(b',') {
-                        return Err(self.err("expected `,` or `}`"));
-                    }
-                }
-            }
-            Some(b'[') => {
-                self.i += 1;
-                let mut items = Vec::new();
-                self.ws();
-                if self.eat(b']') {
-                    return Ok(Value::Array(items));
-                }
-                loop {
-                    self.ws();
-                    items.push(self.value(depth + 1)?);
-                    self.ws();
-                    if self.eat(b']') {
-                        return Ok(Value::Array(items));
-                    }
-                    if !self.eat(b',') {
-                        return Err(self.err("expected `,` or `]`"));
-                    }
-                }
-            }
-            Some(b'"') => Ok(Value::String(self.string()?)),
-            Some(b't') => self.literal("true", Value::Bool(true)),
-            Some(b'f') => self.literal("false", Value::Bool(false)),
-            Some(b'n') => self.literal("null", Value::Null),
-            Some(b'-' | b'0'..=b'9') => self.number(),
-            _ => Err(self.err("expected a value")),
-        }
-    }
-
-    fn literal(
-        &mut self,
-        word: &str,
-        v: serde_json::Value,
-    ) -> Result<serde_json::Value, serde_json::Error> {
-        if self.s[self.i..].starts_with(word.as_bytes()) {
-            self.i += word.len();
-            Ok(v)
-        } else {
-            Err(self.err("expected a value"))
-        }
-    }
-
-    fn digits(&mut self) -> usize {
-        let start = self.i;
-        while let Some(b'0'..=b'9') = self.peek() {
-            self.i += 1;
-        }
-        self.i - start
-    }
-
-    /// A number as serde_json types it: `u64`, else `i64` for negative integers that fit,
-    /// else `f64`.
-    fn number(&mut self) -> Result<serde_json::Value, serde_json::Error> {
-        let start = self.i;
-        self.eat(b'-');
-        let int = self.digits();
-        let mut integer = true;
-        if self.eat(b'.') {
-            integer = false;
-            if self.digits() == 0 {
-                return Err(self.err("expected a digit"));
-            }
-        }
-        if self.eat(b'e') || self.eat(b'E') {
-            integer = false;
-            if !self.eat(b'+') {
-                self.eat(b'-');
-            }
-            if self.digits() == 0 {
-                return Err(self.err("expected a digit"));
-            }
-        }
-        if int == 0 {
-            return Err(self.err("expected a digit"));
-        }
-        let text = std::str::from_utf8(&self.s[start..self.i]).expect("ASCII");
-        if integer {
-            if let Ok(u) = text.parse::<u64>() {
-                return Ok(u.into());
-            }
-            // serde_json reads `-0` as the float -0.0.
-            if let Ok(i @ (..=-1)) = text.parse::<i64>() {
-                return Ok(i.into());
-            }
-        }
-        let x: f64 = text.parse().map_err(|_| self.err("invalid number"))?;
-        serde_json::Number::from_f64(x)
-            .map(serde_json::Value::Number)
-            .ok_or_else(|| self.err("number out of range"))
-    }
-
-    fn hex4(&mut self) -> Result<u32, serde_json::Error> {
-        let hex = self
-            .s
-            .get(self.i..self.i + 4)
-            .and_then(|h| std::str::from_utf8(h).ok())
-            .and_then(|h| u32::from_str_radix(h, 16).ok())
-            .ok_or_else(|| self.err("invalid \\u escape"))?;
-        self.i += 4;
-        Ok(hex)
-    }
-
-    fn string(&mut self) -> Result<String, serde_json::Error> {
-        self.i += 1; // the opening quote
-        let mut out = Vec::new();
-        loop {
-            let Some(b) = self.peek() else {
-                return Err(self.err("unterminated string"));
-            };
-            self.i += 1;
-            match b {
-                b'"' => break,
-                b'\\' => {
-                    let Some(e) = self.peek() else {
-                        return Err(self.err("unterminated string"));
-                    };
-                    self.i += 1;
-                    let c = match e {
-                        b'"' => '"',
-                        b'\\' => '\\',
-                        b'/' => '/',
-                        b'b' => '\u{8}',
-                        b'f' => '\u{c}',
-                        b'n' => '\n',
-                        b'r' => '\r',
-                        b't' => '\t',
-                        b'u' => {
-                            let hi = self.hex4()?;
-                            let code = if (0xD800..0xDC00).contains(&hi) {
-                                if !(self.eat(b'\\') && self.eat(b'u')) {
-                                    return Err(self.err("lone surrogate"));
-                                }
-                                let lo = self.hex4()?;
-                                if !(0xDC00..0xE000).contains(&lo) {
-                                    return Err(self.err("lone surrogate"));
-                                }
-                                0x10000 + ((hi - 0xD800) << 10) + (lo - 0xDC00)
-                            } else {
-                                hi
-                            };
-                            char::from_u32(code).ok_or_else(|| self.err("lone surrogate"))?
-                        }
-                        _ => return Err(self.err("invalid escape")),
-                    };
-                    out.extend_from_slice(c.encode_utf8(&mut [0; 4]).as_bytes());
-                }
-                0x00..=0x1F => return Err(self.err("control character in string")),
-                _ => out.push(b),
-            }
-        }
-        String::from_utf8(out).map_err(|_| self.err("invalid UTF-8"))
-    }
-}
-
 /// Join segment files (given in order) into one file with the same messages, deterministically.
 ///
 /// The messages are copied byte for byte (data, log and publish times) in segment order and,
@@ -992,7 +829,15 @@ impl JsonParser<'_> {
 /// may be one of the segments; if writing `out` fails, it may be left holding only part of the
 /// messages. A segment with a topic, message encoding or schema other than this build's is
 /// rejected with [`TelemetryError::Format`].
-pub fn join(segments: &[PathBuf], out: &Path) -> Result<(), TelemetryError> {
+///
+/// With a `provenance`, the header names `granjet <engine_version>` and a Metadata record
+/// [`METADATA_NAME`] follows the last message (so the message chunks are the same as
+/// without it), indexed in the summary; without, the bytes are those of a single file.
+pub fn join(
+    segments: &[PathBuf],
+    out: &Path,
+    provenance: Option<&Provenance>,
+) -> Result<(), TelemetryError> {
     let mut all = Vec::with_capacity(segments.len());
     for path in segments {
         let contents = read_contents(path)?;
@@ -1022,11 +867,18 @@ pub fn join(segments: &[PathBuf], out: &Path) -> Result<(), TelemetryError> {
         }
         all.push((topic_of, contents.messages));
     }
-    let mut writer = TelemetryWriter::create(out)?;
+    let library = match provenance {
+        Some(p) => format!("granjet {}", p.engine_version),
+        None => PACKAGE_LIBRARY.to_string(),
+    };
+    let mut writer = TelemetryWriter::create_with(out, Some(Compression::Zstd), &library)?;
     for (topic_of, messages) in &all {
         for m in messages {
             writer.raw(topic_of[&m.channel], m.log_time, m.publish_time, &m.data)?;
         }
+    }
+    if let Some(p) = provenance {
+        writer.metadata(METADATA_NAME, p.to_map())?;
     }
     writer.finish()
 }
