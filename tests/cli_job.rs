@@ -194,6 +194,23 @@ fn job_writes_h5md_frames() {
         attr_str(&params.attr("cargo_lock_hash").unwrap()),
         format!("sha256:{hex}")
     );
+    // The telemetry's `granjet` Metadata record names the same job and lock.
+    let tel = std::fs::read(out.join("telemetry.mcap")).unwrap();
+    let summary = mcap::Summary::read(&tel).unwrap().unwrap();
+    let index = summary
+        .metadata_indexes
+        .iter()
+        .find(|m| m.name == "granjet")
+        .expect("a granjet metadata record");
+    let meta = mcap::read::metadata(&tel, index).unwrap().metadata;
+    assert_eq!(meta["job_id"], done["job_id"].as_str().unwrap());
+    assert_eq!(meta["cargo_lock_sha256"], format!("sha256:{hex}"));
+    assert_eq!(
+        meta["physics_version"],
+        granjet::PHYSICS_VERSION.to_string()
+    );
+    let job: serde_json::Value = serde_json::from_str(&meta["job"]).unwrap();
+    assert_eq!(job["seed"], 3);
 }
 
 #[test]
