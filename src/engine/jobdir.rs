@@ -245,7 +245,7 @@ impl<'a> JobDir<'a> {
     ) {
         let joined = self
             .close_segment(sink, tel, st.checkpointed_at)
-            .and_then(|()| join_products(self.dir, st, scene, spec, &self.layouts, false));
+            .and_then(|()| join_products(self, st, scene, spec, false));
         if let Err(j) = joined {
             warn(
                 self.dir,
@@ -258,7 +258,7 @@ impl<'a> JobDir<'a> {
     /// Join the segments into `frames.h5` and `telemetry.mcap` (see [`join_products`]),
     /// then write `DONE` with the size and SHA-256 of each, and remove the segments.
     pub(crate) fn finish(&self, st: &JobState, scene: &Scene, spec: &JobSpec) -> Result<()> {
-        join_products(self.dir, st, scene, spec, &self.layouts, true)?;
+        join_products(self, st, scene, spec, true)?;
         crate::store::kill_point::reached("done");
         let facts = RunFacts {
             steps: st.system.step,
@@ -485,13 +485,13 @@ fn check_segments(
 /// when `measured`: not for a job that failed before its end) and `telemetry.mcap`, each
 /// written to a temp file, fsynced and renamed.
 fn join_products(
-    dir: &Path,
+    job: &JobDir<'_>,
     st: &JobState,
     scene: &Scene,
     spec: &JobSpec,
-    layouts: &[GroupLayout],
     measured: bool,
 ) -> Result<()> {
+    let (dir, layouts) = (job.dir, job.layouts.as_slice());
     let tmp = dir.join(".frames.h5.tmp");
     let write = Error::frames_during("write the joined frames");
     let joined = (|| -> std::result::Result<(), H5mdError> {
@@ -530,14 +530,13 @@ fn join_products(
         .map(|s| s.1)
         .collect();
     let tel_tmp = dir.join(".telemetry.mcap.tmp");
-    // The same text the job id is hashed from (but the name): the same job, the same bytes.
-    let job = serde_json::to_string(spec).expect("a job serialises");
     let provenance = telemetry::Provenance {
-        job_id: crate::campaign::id::job_id(spec),
+        job_id: job.id.to_string(),
         engine_version: crate::build_info::ENGINE_VERSION.to_string(),
         physics_version: crate::PHYSICS_VERSION.to_string(),
         cargo_lock_sha256: crate::build_info::CARGO_LOCK_HASH.to_string(),
-        job,
+        // The resolved job, as serde writes it: the same job, the same bytes.
+        job: serde_json::to_string(spec).expect("a job serialises"),
     };
     telemetry::join(&tel, &tel_tmp, Some(&provenance))
         .map_err(Error::telemetry_during("write the joined telemetry"))?;
